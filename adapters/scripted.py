@@ -1,0 +1,203 @@
+"""The scripted world and gripper: real adapters that produce the outcomes they are told to.
+
+They exist for fast tests and dry runs of every path of the cycle, and obey the same interfaces as
+the pybullet and real cells. The world's `script` is consumed one entry per cycle (at capture) and
+cycled; an entry is an outcome, optionally with the state whose call it affects:
+
+    script = ["success", "empty", "dropped", "collision", "timeout:lift", "error:observe"]
+
+`timeout[:state]` blocks that state's call for `hang_s` (default state: approach), `error[:state]`
+raises in it (default: close). The scripted gripper answers as `rg6`, `omni2` or `omni4`.
+Motions report the configured durations without waiting, unless `real_time` is set.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Literal
+
+import numpy as np
+from pydantic import Field, field_validator
+
+from adapters.base import Grip, Gripper, Motion, Observation, Outcome, ToolTarget, World
+from adapters.camera import CameraModel, Intrinsics, overhead_pose
+from adapters.config import StrictModel
+from adapters.gripper_config import PROFILES
+
+FAULT_STATES = ("observe", "approach", "close", "lift", "verify", "place", "reset")
+_DEFAULT_FAULT_STATE = {"timeout": "approach", "error": "close"}
+
+
+class ScriptedFault(Exception):
+    """What a scripted `error` entry raises inside an adapter call."""
+
+
+class ScriptedWorldConfig(StrictModel):
+    type: Literal["scripted"] = "scripted"
+    script: list[str] = ["success"]
+    """Outcomes, one per cycle, cycled: success, empty, dropped, collision, timeout[:state], error[:state]."""
+    hang_s: float = Field(default=60.0, gt=0)
+    """How long a `timeout` entry blocks its call (the state's bound should be shorter)."""
+    approach_s: float = Field(default=3.0, ge=0)
+    """Reported durations of the motions, seconds."""
+    close_s: float = Field(default=1.5, ge=0)
+    lift_s: float = Field(default=3.5, ge=0)
+    place_s: float = Field(default=3.0, ge=0)
+    home_s: float = Field(default=2.0, ge=0)
+    real_time: bool = False
+    """Wait the reported durations (demos); off: return at once."""
+    frame_px: int = Field(default=96, ge=48, le=512)
+    """Side of the synthetic frames."""
+
+    @field_validator("script")
+    @classmethod
+    def _known_entries(cls, script: list[str]) -> list[str]:
+        if not script:
+            raise ValueError("must list at least one outcome")
+        for entry in script:
+            parse_entry(entry)
+        return script
+
+
+def parse_entry(entry: str) -> tuple[Outcome, str | None]:
+    name, _, state = entry.partition(":")
+    try:
+        outcome = Outcome(name)
+    except ValueError:
+        raise ValueError(f"'{entry}': outcomes are {', '.join(o.value for o in Outcome)}") from None
+    if outcome in (Outcome.TIMEOUT, Outcome.ERROR):
+        state = state or _DEFAULT_FAULT_STATE[outcome.value]
+        if state not in FAULT_STATES:
+            raise ValueError(f"'{entry}': a fault may be put in {', '.join(FAULT_STATES)}")
+        return outcome, state
+    if state:
+        raise ValueError(f"'{entry}': only timeout and error take a state")
+    return outcome, None
+
+
+class ScriptedWorld(World):
+    backend = "scripted"
+
+    def __init__(self, cfg):
+        self.cfg: ScriptedWorldConfig = cfg.world
+        self.num_objects = cfg.task.num_objects
+        side = self.cfg.frame_px
+        k = Intrinsics.d435().scaled(side, side)
+        self.camera = CameraModel(k, overhead_pose(cfg.camera.height_m))
+        self._entries = [parse_entry(e) for e in self.cfg.script]
+        self._next = 0
+        self._left = 0
+        self._current: tuple[Outcome, str | None] = (Outcome.SUCCESS, None)
+        self._holding = False
+        self._frame = 0
+        self.gripper: Gripper | None = None
+        self._empty_frame = np.full((side, side), 128, np.uint8)
+        self._held_frame = self._empty_frame.copy()
+        self._held_frame[side // 4: 3 * side // 4, side // 4: 3 * side // 4] = 40
+        self._rgb = np.full((side, side, 3), 255, np.uint8)
+        self._depth = np.full((side, side), cfg.camera.height_m, np.float32)
+
+    # --- the script
+    @property
+    def outcome(self) -> Outcome:
+        """The outcome the current cycle is scripted to have."""
+        return self._current[0]
+
+    def _fault_here(self, state: str) -> None:
+        outcome, where = self._current
+        if where != state:
+            return
+        if outcome is Outcome.ERROR:
+            raise ScriptedFault(f"scripted error in {state}")
+        time.sleep(self.cfg.hang_s)
+
+    def _motion(self, seconds: float, collided: bool = False) -> Motion:
+        if self.cfg.real_time and seconds:
+            time.sleep(seconds)
+        return Motion(seconds, collided=collided, peak_force_n=50.0 if collided else 0.0)
+
+    # --- World
+    def new_scene(self, seed: int) -> int:
+        self._left = self.num_objects
+        self._holding = False
+        return self._left
+
+    def capture(self) -> Observation:
+        self._current = self._entries[self._next % len(self._entries)]
+        self._next += 1
+        self._fault_here("observe")
+        self._frame += 1
+        return Observation(self._rgb, self._depth, self.camera, (0, 0, self.cfg.frame_px, self.cfg.frame_px), self._frame)
+
+    def verify_frame(self) -> np.ndarray:
+        self._fault_here("verify")
+        return self._held_frame if self._holding else self._empty_frame
+
+    def objects_left(self) -> int:
+        return self._left
+
+    def mount(self, gripper: Gripper) -> None:
+        self.gripper = gripper
+
+    def approach(self, target: ToolTarget) -> Motion:
+        self._fault_here("approach")
+        return self._motion(self.cfg.approach_s, collided=self.outcome is Outcome.COLLISION)
+
+    def lift(self) -> Motion:
+        self._fault_here("lift")
+        if self.outcome is Outcome.DROPPED:
+            self._holding = False
+        return self._motion(self.cfg.lift_s + self.cfg.home_s)
+
+    def place(self, mode: str) -> Motion:
+        self._fault_here("place")
+        if self._holding and mode == "bin":
+            self._left = max(0, self._left - 1)
+        self._holding = False
+        return self._motion(self.cfg.place_s)
+
+    def home(self) -> Motion:
+        self._fault_here("reset")
+        return self._motion(self.cfg.home_s)
+
+    def truth(self) -> dict:
+        return {"scripted": self.outcome.value, "holding": self._holding}
+
+    # --- used by the scripted gripper
+    def grasped(self) -> bool:
+        self._fault_here("close")
+        self._holding = self.outcome in (Outcome.SUCCESS, Outcome.DROPPED)
+        return self._holding
+
+    @property
+    def holding(self) -> bool:
+        return self._holding
+
+
+class ScriptedGripper(Gripper):
+    """Answers as the profile it is given; holds what the scripted world says it grasped."""
+
+    def __init__(self, cfg, world: ScriptedWorld, name: str):
+        self.profile = PROFILES["omni4" if name == "scripted" else name]
+        if name == "scripted":
+            self.profile = PROFILES[cfg.gripper.profile]
+        self.world = world
+        self._closed = False
+        self._object_width = 0.05
+
+    def release(self) -> float:
+        self._closed = False
+        return self.profile.stroke_m
+
+    def grip(self, force_n: float) -> Grip:
+        self._closed = True
+        held = self.world.grasped()
+        return Grip(self.width(), self.world.cfg.close_s, held)
+
+    def width(self) -> float:
+        if not self._closed:
+            return self.profile.stroke_m
+        return self._object_width if self.world.holding else self.profile.min_width_m
+
+    def has_object(self) -> bool:
+        return self._closed and self.world.holding

@@ -1,0 +1,63 @@
+"""Adapter calls bounded in time.
+
+No state machine can interrupt a call that blocks, so every adapter call goes through one worker
+thread and the runner waits at most the state's bound for it. Calls run one at a time, in order:
+a call that overran keeps the worker busy and the next call queues behind it (its own bound still
+applies), so an adapter is never entered by two threads at once.
+"""
+
+from __future__ import annotations
+
+import itertools
+import queue
+import threading
+from typing import Any, Callable
+
+from controller.errors import AdapterError, AdapterTimeout
+
+_STOP = object()
+
+
+class BoundedCaller:
+    def __init__(self, name: str = "adapter-calls"):
+        self._requests: queue.SimpleQueue = queue.SimpleQueue()
+        self._results: queue.SimpleQueue = queue.SimpleQueue()
+        self._ids = itertools.count(1)
+        self._thread = threading.Thread(target=self._work, name=name, daemon=True)
+        self._thread.start()
+
+    def call(self, timeout_s: float, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+        """`fn(*args, **kwargs)` on the worker; AdapterTimeout past `timeout_s`, AdapterError if it raised."""
+        call_id = next(self._ids)
+        self._requests.put((call_id, fn, args, kwargs))
+        while True:
+            try:
+                rid, ok, value = self._results.get(timeout=timeout_s)
+            except queue.Empty:
+                raise AdapterTimeout(f"{_name(fn)} did not return within {timeout_s:g} s") from None
+            if rid != call_id:
+                continue  # the late answer of a call that already timed out
+            if ok:
+                return value
+            raise AdapterError(f"{_name(fn)}: {type(value).__name__}: {value}") from value
+
+    def close(self) -> None:
+        self._requests.put(_STOP)
+
+    def _work(self) -> None:
+        while True:
+            item = self._requests.get()
+            if item is _STOP:
+                return
+            call_id, fn, args, kwargs = item
+            try:
+                self._results.put((call_id, True, fn(*args, **kwargs)))
+            except BaseException as exc:  # noqa: BLE001 - reported to the caller, who routes it to fault
+                self._results.put((call_id, False, exc))
+
+
+def _name(fn: Callable[..., Any]) -> str:
+    owner = getattr(fn, "__self__", None)
+    if owner is not None:
+        return f"{type(owner).__name__}.{fn.__name__}"
+    return getattr(fn, "__qualname__", repr(fn))

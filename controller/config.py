@@ -1,0 +1,299 @@
+"""Config: TOML files validated section by section, `--set` overrides, one-line errors.
+
+    cfg = load_config("config/default.toml", overrides=["policy.type=heuristic", "task.attempts=20"])
+
+Every error names the file (or the `--set` that caused it), the dotted key and what is allowed.
+The `world`, `gripper` and `policy` sections are validated by the model their `type` registers.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, Field, ValidationError
+
+from adapters.config import StrictModel
+from controller import registry
+from controller.errors import ConfigError
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+DEFAULT_CONFIG = CONFIG_DIR / "default.toml"
+CELL_ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$"
+
+
+class CellConfig(StrictModel):
+    id: str = Field(default="cell0", pattern=CELL_ID_PATTERN)
+    """Names the cell on the bus (`graspcell/<id>/...`): letters, digits, `-` and `_`."""
+    seed: int = Field(default=0, ge=0)
+    """Base seed; trial k of a run uses the scene seed `seed + k`."""
+
+
+class CameraConfig(StrictModel):
+    width: int = Field(default=1280, ge=32, le=4096)
+    """Render / capture width in pixels; intrinsics are the D435's scaled to it."""
+    height: int = Field(default=720, ge=32, le=4096)
+    height_m: float = Field(default=1.0, gt=0.3, le=3.0)
+    """Camera height above the table."""
+
+
+class TaskConfig(StrictModel):
+    objects: str = "ycb_l1+ycb_l2"
+    """Object set: toys, ycb_l1, ycb_l2, a `+` combination, or a path to a user's set."""
+    num_objects: int = Field(default=10, ge=1, le=60)
+    """Objects dropped into the bin for each trial."""
+    attempts: int = Field(default=20, ge=1)
+    """Attempt budget per trial."""
+    trials: int = Field(default=1, ge=1)
+    place: Literal["bin", "back"] = "bin"
+    """Where a picked object goes: `bin` (the place bin) or `back` into the pick bin (collection)."""
+
+
+class Timeouts(StrictModel):
+    """Bound, in seconds, on the adapter calls made in each state."""
+
+    scene: float = Field(default=120.0, gt=0)
+    """idle: emptying the bin and dropping a new pile."""
+    observe: float = Field(default=10.0, gt=0)
+    plan: float = Field(default=30.0, gt=0)
+    approach: float = Field(default=20.0, gt=0)
+    close: float = Field(default=10.0, gt=0)
+    lift: float = Field(default=20.0, gt=0)
+    verify: float = Field(default=10.0, gt=0)
+    place: float = Field(default=30.0, gt=0)
+    reset: float = Field(default=30.0, gt=0)
+
+
+class CycleConfig(StrictModel):
+    consecutive_failures_limit: int = Field(default=2, ge=1)
+    """End a trial after this many failed attempts in a row (VGN's protocol uses 2)."""
+    consecutive_faults_limit: int = Field(default=3, ge=1)
+    """Stop after this many faults in a row, recovery notwithstanding."""
+    failure_memory_px: float = Field(default=8.0, ge=0)
+    """A grasp within this distance of one that failed in this trial, ..."""
+    failure_memory_angle_deg: float = Field(default=10.0, ge=0, le=90)
+    """... and within this angle of it, is not tried again."""
+    timeouts: Timeouts = Timeouts()
+
+
+class VerifyConfig(StrictModel):
+    """The success label from what a real cell has: gripper width and a frame difference."""
+
+    require: Literal["both", "width", "camera"] = "both"
+    width_margin_m: float = Field(default=0.003, ge=0)
+    """Width above the gripper's closed-on-nothing width that counts as holding something."""
+    diff_threshold: int = Field(default=10, ge=1, le=255)
+    """Grey-level change that counts, after a 5x5 blur (the paper's code)."""
+    median: int = Field(default=5, ge=1, le=15)
+    min_blob_px: int = Field(default=40, ge=1)
+    """A changed contour must span at least this many pixels in width and height."""
+
+
+class BusConfig(StrictModel):
+    enabled: bool = True
+    """Publish status and answer commands on Zenoh; off: the cycle runs without a bus."""
+    mode: Literal["peer", "client", "router"] = "peer"
+    listen: list[str] = ["tcp/127.0.0.1:0"]
+    """Zenoh endpoints to listen on; loopback only by default."""
+    connect: list[str] = []
+    """Endpoints to connect to, e.g. a router on another host: `tcp/10.0.0.5:7447`."""
+    scouting: bool = False
+    """Multicast and gossip scouting; off by default so nothing leaves loopback."""
+    publish_frames: bool = False
+
+
+class LogConfig(StrictModel):
+    level: Literal["debug", "info", "warning", "error"] = "info"
+    format: Literal["auto", "console", "json"] = "auto"
+    """`auto`: human-readable on a terminal, JSON lines otherwise."""
+
+
+STATIC_SECTIONS: dict[str, type[StrictModel]] = {
+    "cell": CellConfig, "camera": CameraConfig, "task": TaskConfig, "cycle": CycleConfig,
+    "verify": VerifyConfig, "bus": BusConfig, "log": LogConfig,
+}
+ADAPTER_SECTIONS: dict[str, registry.Registry] = {
+    "world": registry.worlds, "gripper": registry.grippers, "policy": registry.policies,
+}
+DEFAULT_TYPES = {"world": "scripted", "gripper": "scripted", "policy": "scripted"}
+
+
+@dataclass(frozen=True)
+class Config:
+    cell: CellConfig
+    world: Any
+    gripper: Any
+    policy: Any
+    camera: CameraConfig
+    task: TaskConfig
+    cycle: CycleConfig
+    verify: VerifyConfig
+    bus: BusConfig
+    log: LogConfig
+    source: str = "<defaults>"
+    overrides: tuple[str, ...] = field(default=())
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved config, every default filled in: what is saved beside every output."""
+        names = list(STATIC_SECTIONS) + list(ADAPTER_SECTIONS)
+        return {name: getattr(self, name).model_dump(mode="json") for name in sorted(names)}
+
+    def to_toml(self) -> str:
+        return dump_toml(self.to_dict())
+
+    def replace(self, **sections: Any) -> "Config":
+        values = {name: getattr(self, name) for name in self.__dataclass_fields__}
+        values.update(sections)
+        return Config(**values)
+
+
+# ---------------------------------------------------------------- loading
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> Config:
+    source = str(path) if path is not None else str(DEFAULT_CONFIG)
+    raw = read_toml(Path(source))
+    overridden: dict[str, str] = {}
+    for text in overrides:
+        key, value = parse_override(text)
+        set_dotted(raw, key, value, text)
+        overridden[key] = text
+    return build_config(raw, source, overridden)
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such config file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read: {exc}") from None
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """`section.key=value`; the value is read as TOML, a bare word as a string."""
+    key, sep, value = text.partition("=")
+    key = key.strip()
+    if not sep or not key or any(not part for part in key.split(".")) or "." not in key:
+        raise ConfigError(f"--set {text}: expected section.key=value, e.g. --set task.attempts=20")
+    try:
+        return key, tomllib.loads(f"v = {value.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        return key, value.strip()
+
+
+def set_dotted(raw: dict[str, Any], key: str, value: Any, origin: str) -> None:
+    node = raw
+    parts = key.split(".")
+    for part in parts[:-1]:
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ConfigError(f"--set {origin}: '{part}' is a value, not a section")
+        node = child
+    node[parts[-1]] = value
+
+
+def build_config(raw: dict[str, Any], source: str, overridden: dict[str, str] | None = None) -> Config:
+    overridden = overridden or {}
+    known = list(STATIC_SECTIONS) + list(ADAPTER_SECTIONS)
+    for name, value in raw.items():
+        if name not in known:
+            raise ConfigError(_where(source, overridden, name) + f"{name}: unknown section; allowed: {', '.join(known)}")
+        if not isinstance(value, dict):
+            raise ConfigError(_where(source, overridden, name) + f"{name}: must be a table [{name}], got {type(value).__name__}")
+    sections: dict[str, Any] = {}
+    for name, model in STATIC_SECTIONS.items():
+        sections[name] = _validate(model, raw.get(name, {}), name, source, overridden)
+    for name, reg in ADAPTER_SECTIONS.items():
+        body = dict(raw.get(name, {}))
+        body.setdefault("type", DEFAULT_TYPES[name])
+        if not isinstance(body["type"], str):
+            raise ConfigError(_where(source, overridden, f"{name}.type") + f"{name}.type: must be a string; known: {', '.join(reg.names())}")
+        try:
+            model = reg.config_model(body["type"])
+        except ConfigError as exc:
+            raise ConfigError(_where(source, overridden, f"{name}.type") + str(exc)) from None
+        sections[name] = _validate(model, body, name, source, overridden)
+    return Config(**sections, source=source, overrides=tuple(overridden.values()))
+
+
+def _validate(model: type[BaseModel], body: dict[str, Any], section: str, source: str, overridden: dict[str, str]):
+    try:
+        return model.model_validate(body)
+    except ValidationError as exc:
+        raise ConfigError(_describe(exc, model, section, body, source, overridden)) from None
+
+
+def _describe(exc: ValidationError, model: type[BaseModel], section: str, body: dict[str, Any],
+              source: str, overridden: dict[str, str]) -> str:
+    err = exc.errors(include_url=False)[0]
+    loc = [str(p) for p in err["loc"]]
+    key = ".".join([section, *loc])
+    where = _where(source, overridden, key)
+    if err["type"] == "extra_forbidden":
+        allowed = _allowed_keys(model, loc[:-1])
+        return f"{where}{key}: unknown key; allowed: {', '.join(allowed)}"
+    got = err.get("input")
+    got_text = f" (got {got!r})" if not isinstance(got, dict) and got is not None else ""
+    return f"{where}{key}: {err['msg'].rstrip('.')}{got_text}"
+
+
+def _allowed_keys(model: type[BaseModel], path: list[str]) -> list[str]:
+    for part in path:
+        info = model.model_fields.get(part)
+        ann = getattr(info, "annotation", None)
+        if isinstance(ann, type) and issubclass(ann, BaseModel):
+            model = ann
+        else:
+            break
+    return sorted(model.model_fields)
+
+
+def _where(source: str, overridden: dict[str, str], key: str) -> str:
+    for okey, text in overridden.items():
+        if key == okey or key.startswith(okey + ".") or okey.startswith(key + "."):
+            return f"--set {text}: "
+    return f"{source}: "
+
+
+# ---------------------------------------------------------------- writing
+
+
+def dump_toml(data: dict[str, Any]) -> str:
+    """TOML text of a resolved config (tables of scalars, lists and sub-tables)."""
+    lines: list[str] = []
+
+    def emit(prefix: str, table: dict[str, Any]) -> None:
+        scalars = {k: v for k, v in table.items() if not isinstance(v, dict)}
+        tables = {k: v for k, v in table.items() if isinstance(v, dict)}
+        if prefix:
+            lines.append(f"[{prefix}]")
+        for key, value in scalars.items():
+            if value is None:
+                continue  # TOML has no null: an absent key means the default
+            lines.append(f"{key} = {_toml_value(value)}")
+        if prefix:
+            lines.append("")
+        for key, value in tables.items():
+            emit(f"{prefix}.{key}" if prefix else key, value)
+
+    emit("", data)
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def _toml_value(value: Any) -> str:
+    import json
+
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {type(value).__name__} as TOML")

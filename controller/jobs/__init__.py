@@ -1,0 +1,1 @@
+"""The jobs behind the verbs, each a function of a resolved config."""

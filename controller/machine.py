@@ -1,0 +1,254 @@
+"""The pick cycle, declared: states, the facts (events) that move it, and the guards that end a trial.
+
+One machine runs one trial. It imports nothing of the bus, the adapters or torch: the runner
+performs each state's work and reports what happened as an event; listeners watch the transitions.
+
+    idle -start-> observe -observed-> plan -planned-> approach -reached-> close -closed-> lift
+      -lifted-> verify -verified_ok-> place -placed-> observe ...
+    collided / verified_empty -> reset -reset_done-> observe ...
+    timed_out / failed (any working state) -> fault -recover-> reset | done
+
+Safe points are idle, observe, plan and paused: a `pause` or `stop` there acts at once. Anywhere
+else (nothing is ever interrupted between approach and the end of the attempt) the request is
+recorded and honoured when the cycle next comes back towards observe, i.e. after place or reset.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from statemachine import State, StateMachine
+
+from adapters.base import Outcome
+
+WORKING = ("idle", "observe", "plan", "approach", "close", "lift", "verify", "place", "reset")
+IN_ATTEMPT = ("approach", "close", "lift", "verify")
+SAFE = ("idle", "observe", "plan", "paused")
+
+
+@dataclass
+class AttemptInFlight:
+    number: int                 # 1-based within the trial
+    grasp: Any
+    t_c_s: float
+    t_e_s: float = 0.0
+    closed_on_something: bool = False
+
+
+@dataclass(frozen=True)
+class FinishedAttempt:
+    number: int
+    grasp: Any
+    outcome: Outcome
+    t_c_s: float
+    t_e_s: float
+    data: dict[str, Any] = field(default_factory=dict)  # what the ending event carried (truth, ...)
+
+    @property
+    def success(self) -> bool:
+        return self.outcome is Outcome.SUCCESS
+
+
+def _held(*states: State, on: str):
+    """A request taken note of without leaving the state (honoured at the next safe point)."""
+    transitions = states[0].to.itself(internal=True, on=on)
+    for state in states[1:]:
+        transitions = transitions | state.to.itself(internal=True, on=on)
+    return transitions
+
+
+class PickCycle(StateMachine):
+    idle = State(initial=True)
+    observe = State()
+    plan = State()
+    approach = State()
+    close = State()
+    lift = State()
+    verify = State()
+    place = State()
+    reset = State()
+    paused = State()
+    fault = State()
+    done = State(final=True)
+
+    start = idle.to(observe)
+    observed = observe.to(done, cond="bin_clear", on="_end_bin_clear") | observe.to(plan)
+    planned = plan.to(approach, on="_begin_attempt")
+    no_grasp = plan.to(done, on="_end_no_grasp")
+    reached = approach.to(close, on="_moved")
+    collided = approach.to(reset, on="_collided")
+    closed = close.to(lift, on="_closed")
+    lifted = lift.to(verify, on="_moved")
+    verified_ok = verify.to(place, on="_verified_ok")
+    verified_empty = verify.to(reset, on="_verified_empty")
+    placed = (
+        place.to(done, cond="trial_over", on="_end_trial_over")
+        | place.to(paused, cond="pause_requested", on="_pause_taken")
+        | place.to(observe)
+    )
+    reset_done = (
+        reset.to(done, cond="trial_over", on="_end_trial_over")
+        | reset.to(paused, cond="pause_requested", on="_pause_taken")
+        | reset.to(observe)
+    )
+    timed_out = fault.from_(idle, observe, plan, approach, close, lift, verify, place, reset, on="_timed_out")
+    failed = fault.from_(idle, observe, plan, approach, close, lift, verify, place, reset, on="_failed")
+    recover = fault.to(done, cond="faults_exhausted", on="_end_faults") | fault.to(reset)
+    pause = (
+        paused.from_(idle, observe, plan)
+        | _held(approach, close, lift, verify, place, reset, fault, on="_request_pause")
+        | paused.to.itself(internal=True)
+    )
+    resume = paused.to(observe) | _held(approach, close, lift, verify, place, reset, fault, on="_cancel_pause")
+    stop = (
+        done.from_(idle, observe, plan, paused, on="_end_stopped")
+        | _held(approach, close, lift, verify, place, reset, fault, on="_request_stop")
+    )
+
+    def __init__(self, *, trial: int = 1, budget: int = 20, consecutive_failures_limit: int = 2,
+                 consecutive_faults_limit: int = 3, attempt_offset: int = 0, listeners: list[Any] | None = None, **kwargs: Any):
+        self.trial = trial
+        self.budget = budget
+        self.consecutive_failures_limit = consecutive_failures_limit
+        self.consecutive_faults_limit = consecutive_faults_limit
+        self.attempt_offset = attempt_offset  # attempt numbers run on across the trials of a run
+        self.attempts = 0
+        self.successes = 0
+        self.outcomes: dict[Outcome, int] = {o: 0 for o in Outcome}
+        self.consecutive_failures = 0
+        self.consecutive_faults = 0
+        self.faults = 0
+        self.fault_reason: str | None = None
+        self.attempt: AttemptInFlight | None = None
+        self.finished: FinishedAttempt | None = None   # set only by the transition that ends an attempt
+        self.pause_requested = False
+        self.end_requested: str | None = None          # "stopped", "reset", ...
+        self.end_reason: str | None = None
+        super().__init__(listeners=listeners, **kwargs)
+
+    # ------------------------------------------------------------ derived
+    @property
+    def state(self) -> str:
+        return self.current_state.id
+
+    @property
+    def is_done(self) -> bool:
+        return self.current_state.final
+
+    @property
+    def failures(self) -> int:
+        return self.attempts - self.successes - (1 if self.attempt else 0)
+
+    @property
+    def in_flight(self) -> bool:
+        return self.attempt is not None
+
+    @property
+    def attempt_number(self) -> int | None:
+        return self.attempt.number if self.attempt else (self.finished.number if self.finished else None)
+
+    # ------------------------------------------------------------ guards
+    def bin_clear(self, objects_left: int | None = None) -> bool:
+        return objects_left == 0
+
+    def trial_over(self) -> bool:
+        return self._over_reason() is not None
+
+    def faults_exhausted(self) -> bool:
+        return self.consecutive_faults >= self.consecutive_faults_limit
+
+    def _over_reason(self) -> str | None:
+        if self.end_requested:
+            return self.end_requested
+        if self.attempts >= self.budget:
+            return "budget_spent"
+        if self.consecutive_failures >= self.consecutive_failures_limit:
+            return "consecutive_failures"
+        return None
+
+    # ------------------------------------------------------------ actions
+    def before_transition(self) -> None:
+        self.finished = None
+
+    def _begin_attempt(self, grasp: Any = None, t_c_s: float = 0.0) -> None:
+        if self.attempt is not None:
+            raise RuntimeError("a grasp is already in flight")
+        self.attempts += 1
+        self.attempt = AttemptInFlight(self.attempt_offset + self.attempts, grasp, t_c_s)
+
+    def _moved(self, duration_s: float = 0.0) -> None:
+        self.attempt.t_e_s += duration_s
+
+    def _closed(self, duration_s: float = 0.0, has_object: bool = False) -> None:
+        self.attempt.t_e_s += duration_s
+        self.attempt.closed_on_something = has_object
+
+    def _collided(self, duration_s: float = 0.0, **data: Any) -> None:
+        self.attempt.t_e_s += duration_s
+        self._finish(Outcome.COLLISION, data)
+
+    def _verified_ok(self, **data: Any) -> None:
+        self._finish(Outcome.SUCCESS, data)
+
+    def _verified_empty(self, **data: Any) -> None:
+        outcome = Outcome.DROPPED if self.attempt.closed_on_something else Outcome.EMPTY
+        self._finish(outcome, data)
+
+    def _timed_out(self, error: Any = None, **data: Any) -> None:
+        self._fault("timeout", error, Outcome.TIMEOUT, data)
+
+    def _failed(self, error: Any = None, **data: Any) -> None:
+        self._fault("error", error, Outcome.ERROR, data)
+
+    def _fault(self, kind: str, error: Any, outcome: Outcome, data: dict[str, Any]) -> None:
+        self.faults += 1
+        self.consecutive_faults += 1
+        self.fault_reason = f"{kind} in {self.state}: {error}" if error is not None else f"{kind} in {self.state}"
+        if self.attempt is not None:
+            self._finish(outcome, {**data, "fault": self.fault_reason})
+
+    def _finish(self, outcome: Outcome, data: dict[str, Any]) -> None:
+        a = self.attempt
+        self.attempt = None
+        self.outcomes[outcome] += 1
+        if outcome is Outcome.SUCCESS:
+            self.successes += 1
+            self.consecutive_failures = 0
+        else:
+            self.consecutive_failures += 1
+        if outcome not in (Outcome.TIMEOUT, Outcome.ERROR):
+            self.consecutive_faults = 0
+        clean = {k: v for k, v in data.items() if k not in _INJECTED}
+        self.finished = FinishedAttempt(a.number, a.grasp, outcome, a.t_c_s, a.t_e_s, clean)
+
+    def _request_pause(self) -> None:
+        self.pause_requested = True
+
+    def _cancel_pause(self) -> None:
+        self.pause_requested = False
+
+    def _pause_taken(self) -> None:
+        self.pause_requested = False
+
+    def _request_stop(self, reason: str = "stopped") -> None:
+        self.end_requested = self.end_requested or reason
+
+    def _end_stopped(self, reason: str = "stopped") -> None:
+        self.end_reason = reason
+
+    def _end_bin_clear(self) -> None:
+        self.end_reason = "bin_clear"
+
+    def _end_no_grasp(self) -> None:
+        self.end_reason = "no_grasp"
+
+    def _end_trial_over(self) -> None:
+        self.end_reason = self._over_reason()
+
+    def _end_faults(self) -> None:
+        self.end_reason = "faults"
+
+
+# keyword arguments python-statemachine injects into callbacks, not part of an event's data
+_INJECTED = frozenset({"event_data", "model", "transition", "state", "machine", "event", "source", "target"})

@@ -1,0 +1,53 @@
+"""The figures of contract section 4: success rate with its Wilson interval, t_c, t_e, MPPH, declutter rate."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Iterable, Mapping
+
+Z95 = 1.959963984540054
+
+
+def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """95% Wilson score interval of a success rate; (0, 1) when there is no attempt."""
+    if n <= 0:
+        return 0.0, 1.0
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def mpph(successes: int, total_time_s: float) -> float:
+    """Mean picks per hour: 3600 x successes / sum(t_c + t_e). (The paper's table used 6400.)"""
+    return 3600.0 * successes / total_time_s if total_time_s > 0 else 0.0
+
+
+def totals(records: Iterable[Mapping[str, Any]], placed: int | None = None, removed: int | None = None) -> dict[str, Any]:
+    """Totals over attempt records (dicts with `success`, `outcome`, `t_c_s`, `t_e_s`)."""
+    records = list(records)
+    n = len(records)
+    k = sum(1 for r in records if r["success"])
+    t_c = sum(r["t_c_s"] for r in records)
+    t_e = sum(r["t_e_s"] for r in records)
+    lo, hi = wilson(k, n)
+    outcomes: dict[str, int] = {}
+    for r in records:
+        outcomes[r["outcome"]] = outcomes.get(r["outcome"], 0) + 1
+    out: dict[str, Any] = {
+        "attempts": n,
+        "successes": k,
+        "failures": n - k,
+        "success_rate": k / n if n else 0.0,
+        "success_rate_ci95": [lo, hi],
+        "mean_t_c_s": t_c / n if n else 0.0,
+        "mean_t_e_s": t_e / n if n else 0.0,
+        "mpph": mpph(k, t_c + t_e),
+        "outcomes": outcomes,
+    }
+    if placed is not None:
+        out["objects_placed"] = placed
+        out["objects_removed"] = removed or 0
+        out["declutter_rate"] = (removed or 0) / placed if placed else 0.0
+    return out

@@ -1,0 +1,96 @@
+"""One registry per adapter family (worlds, grippers, policies), selected by `type` in config.
+
+Entries name their config model and factory as "module:attribute" strings, imported only when the
+entry is used: choosing `heuristic` never imports torch, choosing `scripted` never imports pybullet.
+A gripper's factory is chosen by the backend of the world it is mounted on, so the scripted world
+answers to `rg6`, `omni2` and `omni4` as profiles.
+
+Third-party adapters register in code (`worlds.register(...)`) or through an entry point in the
+group `graspcell.<family>` whose target is a function taking the registry.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+from importlib import metadata
+from typing import Any
+
+from controller.errors import ConfigError, UnknownAdapter
+
+
+def load_symbol(path: str) -> Any:
+    module, _, attr = path.partition(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+@dataclass(frozen=True)
+class Entry:
+    name: str
+    config: str                                     # "module:ConfigModel"
+    factory: str = ""                               # "module:callable" taking the resolved Config
+    backends: dict[str, str] = field(default_factory=dict)  # grippers: world backend -> factory
+
+    def factory_for(self, backend: str | None) -> Any:
+        if not self.backends:
+            return load_symbol(self.factory)
+        if backend not in self.backends:
+            raise ConfigError(
+                f"gripper.type: '{self.name}' cannot be mounted on a '{backend}' world; "
+                f"it exists for: {', '.join(sorted(self.backends))}"
+            )
+        return load_symbol(self.backends[backend])
+
+
+class Registry:
+    def __init__(self, family: str, section: str):
+        self.family = family      # "worlds", also the entry-point group suffix
+        self.section = section    # the config section whose `type` selects an entry
+        self._entries: dict[str, Entry] = {}
+        self._plugins_loaded = False
+
+    def register(self, name: str, *, config: str, factory: str = "", backends: dict[str, str] | None = None) -> None:
+        if name in self._entries:
+            raise ValueError(f"{self.family}: '{name}' is already registered")
+        if not factory and not backends:
+            raise ValueError(f"{self.family}: '{name}' needs a factory or backends")
+        self._entries[name] = Entry(name, config, factory, dict(backends or {}))
+
+    def names(self) -> list[str]:
+        self._load_plugins()
+        return sorted(self._entries)
+
+    def entry(self, name: str) -> Entry:
+        if name not in self._entries:
+            self._load_plugins()
+        try:
+            return self._entries[name]
+        except KeyError:
+            raise UnknownAdapter(
+                f"{self.section}.type: unknown '{name}'; known: {', '.join(self.names())}"
+            ) from None
+
+    def config_model(self, name: str) -> type:
+        return load_symbol(self.entry(name).config)
+
+    def _load_plugins(self) -> None:
+        if self._plugins_loaded:
+            return
+        self._plugins_loaded = True
+        for ep in metadata.entry_points(group=f"graspcell.{self.family}"):
+            ep.load()(self)
+
+
+worlds = Registry("worlds", "world")
+grippers = Registry("grippers", "gripper")
+policies = Registry("policies", "policy")
+
+worlds.register("scripted", config="adapters.scripted:ScriptedWorldConfig", factory="adapters.scripted:ScriptedWorld")
+
+_GRIPPER_CONFIG = "adapters.gripper_config:GripperConfig"
+_SCRIPTED_GRIPPER = "adapters.scripted:ScriptedGripper"
+grippers.register("scripted", config=_GRIPPER_CONFIG, backends={"scripted": _SCRIPTED_GRIPPER})
+for _name in ("rg6", "omni2", "omni4"):
+    grippers.register(_name, config=_GRIPPER_CONFIG, backends={"scripted": _SCRIPTED_GRIPPER})
+
+policies.register("scripted", config="policies.scripted:ScriptedPolicyConfig", factory="policies.scripted:ScriptedPolicy")
