@@ -7,7 +7,9 @@ cycled; an entry is an outcome, optionally with the state whose call it affects:
     script = ["success", "empty", "dropped", "collision", "timeout:lift", "error:observe"]
 
 `timeout[:state]` blocks that state's call for `hang_s` (default state: approach), `error[:state]`
-raises in it (default: close). The scripted gripper answers as `rg6`, `omni2` or `omni4`.
+raises in it (default: close); the fault happens once per entry, and until it does the cycle goes as
+for `success` (as for `empty` when the fault is in reset, so that the cycle passes through reset).
+The scripted gripper answers as `rg6`, `omni2` or `omni4`.
 Motions report the configured durations without waiting, unless `real_time` is set.
 """
 
@@ -88,6 +90,8 @@ class ScriptedWorld(World):
         self._next = 0
         self._left = 0
         self._current: tuple[Outcome, str | None] = (Outcome.SUCCESS, None)
+        self._fault_done = False
+        self._lifted = False
         self._holding = False
         self._frame = 0
         self.gripper: Gripper | None = None
@@ -103,10 +107,19 @@ class ScriptedWorld(World):
         """The outcome the current cycle is scripted to have."""
         return self._current[0]
 
+    @property
+    def grasps_object(self) -> bool:
+        """Whether the fingers close on an object in the current cycle."""
+        outcome, where = self._current
+        if outcome in (Outcome.TIMEOUT, Outcome.ERROR):
+            return where != "reset"
+        return outcome in (Outcome.SUCCESS, Outcome.DROPPED)
+
     def _fault_here(self, state: str) -> None:
         outcome, where = self._current
-        if where != state:
+        if where != state or self._fault_done:
             return
+        self._fault_done = True
         if outcome is Outcome.ERROR:
             raise ScriptedFault(f"scripted error in {state}")
         time.sleep(self.cfg.hang_s)
@@ -125,12 +138,15 @@ class ScriptedWorld(World):
     def capture(self) -> Observation:
         self._current = self._entries[self._next % len(self._entries)]
         self._next += 1
+        self._fault_done = False
+        self._lifted = False
         self._fault_here("observe")
         self._frame += 1
         return Observation(self._rgb, self._depth, self.camera, (0, 0, self.cfg.frame_px, self.cfg.frame_px), self._frame)
 
     def verify_frame(self) -> np.ndarray:
-        self._fault_here("verify")
+        if self._lifted:  # the baseline frame taken at observe is not the verify step
+            self._fault_here("verify")
         return self._held_frame if self._holding else self._empty_frame
 
     def objects_left(self) -> int:
@@ -145,6 +161,7 @@ class ScriptedWorld(World):
 
     def lift(self) -> Motion:
         self._fault_here("lift")
+        self._lifted = True
         if self.outcome is Outcome.DROPPED:
             self._holding = False
         return self._motion(self.cfg.lift_s + self.cfg.home_s)
@@ -166,8 +183,11 @@ class ScriptedWorld(World):
     # --- used by the scripted gripper
     def grasped(self) -> bool:
         self._fault_here("close")
-        self._holding = self.outcome in (Outcome.SUCCESS, Outcome.DROPPED)
+        self._holding = self.grasps_object
         return self._holding
+
+    def released(self) -> None:
+        self._holding = False
 
     @property
     def holding(self) -> bool:
@@ -187,6 +207,7 @@ class ScriptedGripper(Gripper):
 
     def release(self) -> float:
         self._closed = False
+        self.world.released()
         return self.profile.stroke_m
 
     def grip(self, force_n: float) -> Grip:

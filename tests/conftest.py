@@ -1,0 +1,88 @@
+"""Shared test helpers: scripted configs and a recorder of what the cycle did."""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import pytest
+
+from controller.config import build_config
+from controller.listeners.base import CycleListener
+
+SCRIPTED = {
+    "world": {"type": "scripted"},
+    "gripper": {"type": "scripted", "profile": "omni4"},
+    "policy": {"type": "scripted"},
+    "bus": {"enabled": False},
+}
+
+
+def deep_merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+    out = copy.deepcopy(base)
+    for key, value in extra.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def scripted_config(**sections: dict[str, Any]):
+    """A resolved Config for the scripted cell, with `sections` merged over it."""
+    return build_config(deep_merge(SCRIPTED, sections), "<test>")
+
+
+class Trace(CycleListener):
+    """Records every transition (with the gripper mounted at that moment), attempt and summary."""
+
+    def __init__(self, on_enter: dict[str, Any] | None = None):
+        self.transitions: list[tuple[str, str, str]] = []
+        self.grippers: list[tuple[str, str]] = []
+        self.attempts: list[dict[str, Any]] = []
+        self.summaries: list[dict[str, Any]] = []
+        self.on_enter = on_enter or {}   # target state -> callable(runner), called once
+
+    @property
+    def states(self) -> list[str]:
+        return [t for _, _, t in self.transitions]
+
+    @property
+    def moves(self) -> list[str]:
+        """States entered, without the self-transitions that only take note of a request."""
+        return [t for _, s, t in self.transitions if s != t]
+
+    @property
+    def events(self) -> list[str]:
+        return [e for e, _, _ in self.transitions]
+
+    def on_transition(self, runner, event, source, target, data):
+        self.transitions.append((event, source, target))
+        self.grippers.append((target, runner.gripper_name))
+        hook = self.on_enter.pop(target, None)
+        if hook is not None:
+            hook(runner)
+
+    def on_attempt(self, runner, record):
+        self.attempts.append(record)
+
+    def on_summary(self, runner, summary):
+        self.summaries.append(summary)
+
+
+def run_scripted(trials: int = 1, trace: Trace | None = None, **sections: dict[str, Any]):
+    """Run the scripted cell; returns (trace, runner, totals)."""
+    from controller.cell import Cell
+    from controller.runner import Runner
+
+    cfg = scripted_config(**sections)
+    trace = trace or Trace()
+    with Cell(cfg) as cell:
+        runner = Runner(cfg, cell, [trace])
+        totals = runner.run(trials=trials)
+    return trace, runner, totals
+
+
+@pytest.fixture
+def trace() -> Trace:
+    return Trace()

@@ -1,0 +1,75 @@
+"""Random event sequences against the pick cycle: the invariants hold whatever the runner reports."""
+
+from __future__ import annotations
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from statemachine.exceptions import TransitionNotAllowed
+
+from controller.machine import IN_ATTEMPT, PickCycle
+
+EVENTS = [e.id for e in PickCycle.events]
+
+# The facts a runner would report in each state if everything went well from there on.
+NATURAL = {
+    "idle": "start", "observe": "observed", "plan": "planned", "approach": "reached", "close": "closed",
+    "lift": "lifted", "verify": "verified_ok", "place": "placed", "reset": "reset_done", "fault": "recover",
+    "paused": "stop",
+}
+
+event_data = st.fixed_dictionaries({}, optional={
+    "objects_left": st.integers(0, 3),
+    "duration_s": st.floats(0, 20, allow_nan=False),
+    "has_object": st.booleans(),
+})
+steps = st.lists(st.tuples(st.sampled_from(EVENTS), event_data), max_size=80)
+limits = st.tuples(st.integers(1, 6), st.integers(1, 4), st.integers(1, 4))
+
+
+def check_invariants(m: PickCycle) -> None:
+    assert m.in_flight == (m.state in IN_ATTEMPT), "a grasp is in flight exactly inside an attempt"
+    assert m.attempts == m.successes + m.failures + (1 if m.in_flight else 0)
+    assert sum(m.outcomes.values()) == m.attempts - (1 if m.in_flight else 0)
+    assert m.outcomes[next(o for o in m.outcomes if o.value == "success")] == m.successes
+    assert m.attempts <= m.budget
+    assert m.consecutive_failures <= m.consecutive_failures_limit
+    assert m.consecutive_faults <= m.consecutive_faults_limit
+    assert (m.state == "done") == (m.end_reason is not None)
+
+
+@settings(max_examples=300, deadline=None)
+@given(steps, limits)
+def test_invariants_hold_under_any_event_sequence(sequence, lims):
+    budget, k, r = lims
+    m = PickCycle(budget=budget, consecutive_failures_limit=k, consecutive_faults_limit=r)
+    for event, data in sequence:
+        before = m.state
+        try:
+            m.send(event, **data)
+        except TransitionNotAllowed:
+            assert m.state == before
+        check_invariants(m)
+
+
+@settings(max_examples=300, deadline=None)
+@given(steps, limits)
+def test_stop_always_reaches_done(sequence, lims):
+    budget, k, r = lims
+    m = PickCycle(budget=budget, consecutive_failures_limit=k, consecutive_faults_limit=r)
+    for event, data in sequence:
+        try:
+            m.send(event, **data)
+        except TransitionNotAllowed:
+            pass
+    if m.state == "done":
+        return
+    m.send("stop")
+    # A stopped cycle finishes the attempt in flight, recovers if it must, and ends; within one cycle.
+    for _ in range(12):
+        if m.state == "done":
+            break
+        m.send(NATURAL[m.state], objects_left=1)
+        check_invariants(m)
+    assert m.state == "done"
+    assert m.end_reason in ("stopped", "faults")
+    assert not m.in_flight
