@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, Field, ValidationError
+from pydantic import BaseModel, Field, ValidationError, field_validator
 
 from adapters.config import StrictModel
 from controller import registry
@@ -92,16 +92,40 @@ class VerifyConfig(StrictModel):
 
 
 class BusConfig(StrictModel):
+    """The cell on Zenoh (contract section 3); `controller/bus.py` turns this into a session config."""
+
     enabled: bool = True
     """Publish status and answer commands on Zenoh; off: the cycle runs without a bus."""
     mode: Literal["peer", "client", "router"] = "peer"
-    listen: list[str] = ["tcp/127.0.0.1:0"]
-    """Zenoh endpoints to listen on; loopback only by default."""
+    """`peer` (default); `client` to report through a router only; `router` to be the hub yourself."""
+    listen: list[str] = ["tcp/127.0.0.1:7447"]
+    """Zenoh endpoints to listen on; loopback only by default. Port 0: any free port."""
     connect: list[str] = []
-    """Endpoints to connect to, e.g. a router on another host: `tcp/10.0.0.5:7447`."""
+    """Endpoints to connect to: a Zenoh router on another host (`tcp/10.0.0.5:7447`) lets many cells on
+    many machines report to one place (set `mode = "client"` to route everything through it)."""
+    hub_fallback: bool = True
+    """When a TCP listen port is already held (another cell on this host got there first), listen on a
+    free port instead and connect to the holder, which then forwards for watch and send."""
+    require_connect: bool = False
+    """Fail at start when a `connect` endpoint cannot be reached (off: keep retrying in the background)."""
+    connect_timeout_s: float = Field(default=3.0, gt=0, le=60)
+    """How long a required connection may take at start."""
     scouting: bool = False
     """Multicast and gossip scouting; off by default so nothing leaves loopback."""
+    match_wait_s: float = Field(default=0.5, ge=0, le=10)
+    """At start, when peers are connected, wait up to this long for a subscriber to the state key so a
+    watcher that started first sees the first transition (late joiners get the cache anyway)."""
     publish_frames: bool = False
+    """Publish each observed frame on `graspcell/<cell>/camera/rgb` (JPEG, may be dropped under load)."""
+    frame_quality: int = Field(default=80, ge=10, le=100)
+    """JPEG quality of the published frames."""
+
+    @field_validator("listen", "connect")
+    @classmethod
+    def _endpoints(cls, value: list[str]) -> list[str]:
+        from controller.endpoints import check_endpoint
+
+        return [check_endpoint(e) for e in value]
 
 
 class LogConfig(StrictModel):
@@ -216,7 +240,7 @@ def build_config(raw: dict[str, Any], source: str, overridden: dict[str, str] | 
         try:
             model = reg.config_model(body["type"])
         except ConfigError as exc:
-            raise ConfigError(_where(source, overridden, f"{name}.type") + str(exc)) from None
+            raise type(exc)(_where(source, overridden, f"{name}.type") + str(exc)) from None
         sections[name] = _validate(model, body, name, source, overridden)
     return Config(**sections, source=source, overrides=tuple(overridden.values()))
 

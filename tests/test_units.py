@@ -1,0 +1,180 @@
+"""Small pieces: metrics, the camera model, bounded calls, the registries, the verify step."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from adapters.camera import CameraModel, Intrinsics, overhead_pose
+from controller.bounded import BoundedCaller
+from controller.errors import AdapterError, AdapterTimeout, UnknownAdapter
+from controller.metrics import mpph, totals, wilson
+from controller.registry import Registry, policies, worlds
+
+
+# ----------------------------------------------------------------- metrics
+
+def test_wilson_known_values():
+    lo, hi = wilson(8, 10)
+    assert lo == pytest.approx(0.4902, abs=1e-4) and hi == pytest.approx(0.9433, abs=1e-4)
+    assert wilson(0, 0) == (0.0, 1.0)
+    lo, hi = wilson(0, 20)
+    assert lo == 0.0 and hi == pytest.approx(0.1611, abs=1e-4)
+
+
+@given(st.integers(0, 500), st.integers(1, 500))
+def test_wilson_contains_the_rate(k, n):
+    k = min(k, n)
+    lo, hi = wilson(k, n)
+    assert 0 <= lo <= k / n <= hi <= 1
+
+
+def test_mpph_per_contract():
+    assert mpph(10, 3600.0) == 10.0
+    # the paper's FC-CNN row: 74.63% over 68 attempts at t_c 0.16 s, t_e 10.4 s -> 452 with 6400 in place of 3600
+    k, n = round(0.7463 * 68), 68
+    assert mpph(k, n * (0.16 + 10.4)) * 6400 / 3600 == pytest.approx(452.28, rel=0.01)
+    assert mpph(0, 0) == 0.0
+
+
+def test_totals_add_up():
+    records = [{"success": s, "outcome": "success" if s else "empty", "t_c_s": 0.1, "t_e_s": 9.9} for s in
+               [True, False, True, True]]
+    t = totals(records, placed=5, removed=3)
+    assert (t["attempts"], t["successes"], t["failures"]) == (4, 3, 1)
+    assert t["mean_t_c_s"] == pytest.approx(0.1) and t["mpph"] == pytest.approx(3600 * 3 / 40)
+    assert t["declutter_rate"] == pytest.approx(0.6) and t["outcomes"] == {"success": 3, "empty": 1}
+
+
+# ----------------------------------------------------------------- camera
+
+def test_principal_point_is_below_the_camera():
+    cam = CameraModel(Intrinsics.d435(), overhead_pose(1.0, 0.1, -0.2))
+    k = cam.intrinsics
+    assert cam.pixel_to_table(k.cx, k.cy, 1.0) == pytest.approx((0.1, -0.2, 0.0))
+
+
+def test_known_point_off_axis():
+    cam = CameraModel(Intrinsics.d435(), overhead_pose(1.0))
+    k = cam.intrinsics
+    x, y, z = cam.pixel_to_table(k.cx + 92.4, k.cy + 46.2, 1.0)   # 10 cm right, 5 cm down the image
+    assert (x, y, z) == pytest.approx((0.1, -0.05, 0.0))
+
+
+@given(st.floats(0, 1279), st.floats(0, 719), st.floats(0.5, 1.2))
+def test_pixels_and_table_round_trip(u, v, depth):
+    cam = CameraModel(Intrinsics.d435(), overhead_pose(1.0, 0.3, 0.1))
+    x, y, z = cam.pixel_to_table(u, v, depth)
+    u2, v2, d2 = cam.table_to_pixel(x, y, z)
+    assert (u2, v2, d2) == pytest.approx((u, v, depth), abs=1e-6)
+
+
+@given(st.floats(0, math.pi - 1e-9))
+def test_image_angle_and_yaw_round_trip(angle):
+    cam = CameraModel(Intrinsics.d435(), overhead_pose(1.0))
+    back = cam.yaw_to_image_angle(cam.image_angle_to_yaw(angle))
+    assert min(abs(back - angle), math.pi - abs(back - angle)) < 1e-9
+
+
+def test_scaled_intrinsics_keep_the_field_of_view():
+    k = Intrinsics.d435()
+    s = k.scaled(640, 360)
+    assert s.fx == pytest.approx(k.fx / 2) and s.cx == pytest.approx((k.cx + 0.5) / 2 - 0.5)
+
+
+# ----------------------------------------------------------------- bounded calls
+
+def test_bounded_call_returns_raises_and_times_out():
+    caller = BoundedCaller()
+    try:
+        assert caller.call(1.0, lambda a, b: a + b, 2, 3) == 5
+        with pytest.raises(AdapterError, match="ZeroDivisionError"):
+            caller.call(1.0, lambda: 1 / 0)
+        release = threading.Event()
+        with pytest.raises(AdapterTimeout, match="did not return within 0.05 s"):
+            caller.call(0.05, release.wait, 5)
+        release.set()
+        # the late answer of the timed-out call is never mistaken for the next one's
+        assert caller.call(2.0, lambda: "next") == "next"
+    finally:
+        caller.close()
+
+
+def test_bounded_calls_never_overlap():
+    caller = BoundedCaller()
+    inside = []
+    overlap = []
+
+    def work():
+        if inside:
+            overlap.append(True)
+        inside.append(1)
+        time.sleep(0.02)
+        inside.pop()
+
+    try:
+        with pytest.raises(AdapterTimeout):
+            caller.call(0.005, work)
+        caller.call(1.0, work)
+        assert not overlap
+    finally:
+        caller.close()
+
+
+# ----------------------------------------------------------------- registries
+
+def test_unknown_type_lists_known_ones():
+    with pytest.raises(UnknownAdapter, match="world.type: unknown 'nope'; known: .*scripted"):
+        worlds.entry("nope")
+
+
+def test_duplicate_registration_is_refused():
+    reg = Registry("things", "thing")
+    reg.register("a", config="x:Y", factory="x:z")
+    with pytest.raises(ValueError, match="already registered"):
+        reg.register("a", config="x:Y", factory="x:z")
+
+
+def test_choosing_scripted_adapters_imports_neither_torch_nor_pybullet():
+    code = (
+        "import sys\n"
+        "from controller.config import load_config\n"
+        "from controller.cell import Cell\n"
+        "cfg = load_config(None, ['world.type=scripted', 'gripper.type=scripted', 'policy.type=scripted'])\n"
+        "Cell(cfg)\n"
+        "print(sorted(m for m in ('torch', 'pybullet', 'zenoh') if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert "torch" not in out.stdout and "pybullet" not in out.stdout
+
+
+def test_policy_registry_is_lazy():
+    assert "scripted" in policies.names()
+
+
+# ----------------------------------------------------------------- verify
+
+def test_frame_difference_sees_a_held_object():
+    from adapters.gripper_config import PROFILES
+    from controller.config import VerifyConfig
+    from controller.verify import Verifier
+
+    v = Verifier(VerifyConfig())
+    before = np.full((96, 96), 128, np.uint8)
+    after = before.copy()
+    after[20:70, 20:70] = 40
+    small = before.copy()
+    small[40:50, 40:50] = 40   # a speck: below the 40 px blob size
+    profile = PROFILES["rg6"]
+    assert v.decide(profile, 0.05, before, after).ok
+    assert not v.decide(profile, 0.05, before, small).ok
+    assert not v.decide(profile, profile.min_width_m, before, after).ok   # fingers fully closed
