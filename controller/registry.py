@@ -86,11 +86,18 @@ grippers = Registry("grippers", "gripper")
 policies = Registry("policies", "policy")
 
 worlds.register("scripted", config="adapters.scripted:ScriptedWorldConfig", factory="adapters.scripted:ScriptedWorld")
+worlds.register("pybullet", config="adapters.pybullet.config:PybulletWorldConfig", factory="adapters.pybullet.world:PybulletWorld")
 
 _GRIPPER_CONFIG = "adapters.gripper_config:GripperConfig"
 _SCRIPTED_GRIPPER = "adapters.scripted:ScriptedGripper"
 grippers.register("scripted", config=_GRIPPER_CONFIG, backends={"scripted": _SCRIPTED_GRIPPER})
 for _name in ("rg6", "omni2", "omni4"):
-    grippers.register(_name, config=_GRIPPER_CONFIG, backends={"scripted": _SCRIPTED_GRIPPER})
+    grippers.register(_name, config=_GRIPPER_CONFIG, backends={"scripted": _SCRIPTED_GRIPPER,
+                                                               "pybullet": "adapters.pybullet.grippers:PybulletGripper"})
 
 policies.register("scripted", config="policies.scripted:ScriptedPolicyConfig", factory="policies.scripted:ScriptedPolicy")
+policies.register("heuristic", config="policies.heuristic:HeuristicPolicyConfig", factory="policies.heuristic:HeuristicPolicy")
+policies.register("random", config="policies.random:RandomPolicyConfig", factory="policies.random:RandomPolicy")
+# The learned policies: their config models are torch-free; torch is imported when one is built.
+policies.register("fcn", config="policies.fcn.config:FcnPolicyConfig", factory="policies.fcn.policy:FcnPolicy")
+policies.register("sampling_cnn", config="policies.fcn.config:SamplingPolicyConfig", factory="policies.sampling:SamplingPolicy")

@@ -1,0 +1,113 @@
+"""The paper's heuristic baseline: segment objects against the white bin, grasp each at the centre
+of its minimum-area rectangle, the jaws closing along the rectangle's short side.
+
+    [policy]
+    type = "heuristic"
+    threshold = 127        # grey level at or below which a pixel is an object
+
+One grasp per object, ranked by score: the blob's area relative to the largest blob, cut to
+`square_score` of that for near-square blobs, whose rectangle has no short side to close across
+(a ball, a box seen end-on), so an elongated object is tried first. The paper's code grasps the
+largest contour; with no near-square blob the ranking is exactly that.
+
+The closing direction comes from the edges of `cv2.boxPoints`, not from `minAreaRect`'s angle,
+whose range and width/height convention changed between OpenCV versions (see the notes).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from adapters.base import Observation
+from policies.base import Grasp, Policy
+from policies.config import PolicyConfig
+
+#: the frame size the paper's area bounds were chosen for
+REFERENCE_PIXELS = 1280 * 720
+
+
+class HeuristicPolicyConfig(PolicyConfig):
+    type: Literal["heuristic"] = "heuristic"
+    threshold: int = Field(default=127, ge=0, le=255)
+    """Grey level at or below which a pixel belongs to an object (the bin is white)."""
+    min_area_px: float = Field(default=50.0, ge=0)
+    """Contours with an area at or below this are noise; pixels of a 1280x720 frame, scaled with the frame."""
+    max_area_px: float = Field(default=150000.0, gt=0)
+    """Contours with an area at or above this are not one object (the bin's shadow, a wall)."""
+    square_aspect: float = Field(default=0.8, gt=0, le=1)
+    """A rectangle whose short/long side ratio is above this is near-square: its angle is arbitrary."""
+    square_score: float = Field(default=0.2, ge=0, le=1)
+    """The factor a near-square blob's score is multiplied by."""
+    margin_px: int = Field(default=0, ge=0, le=500)
+    """Pixels trimmed off each side of the bin region before segmenting (the walls' shading)."""
+
+    @model_validator(mode="after")
+    def _areas_ordered(self) -> "HeuristicPolicyConfig":
+        if self.min_area_px >= self.max_area_px:
+            raise ValueError(f"min_area_px ({self.min_area_px}) must be below max_area_px ({self.max_area_px})")
+        return self
+
+
+class HeuristicPolicy(Policy):
+    name = "heuristic"
+
+    def __init__(self, cfg):
+        self.cfg: HeuristicPolicyConfig = cfg.policy
+
+    def rank(self, observation: Observation) -> list[Grasp]:
+        import cv2  # the only policy work that needs OpenCV; keeps `import policies...` light
+
+        u0, v0, region = self._region(observation)
+        if region.size == 0:
+            return []
+        grey = region if region.ndim == 2 else cv2.cvtColor(region, cv2.COLOR_RGB2GRAY)
+        _, mask = cv2.threshold(grey, self.cfg.threshold, 255, cv2.THRESH_BINARY_INV)
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+
+        scale = observation.width * observation.height / REFERENCE_PIXELS
+        lo, hi = self.cfg.min_area_px * scale, self.cfg.max_area_px * scale
+        blobs = []
+        for contour in contours:
+            area = cv2.contourArea(contour)
+            if lo < area < hi:
+                blobs.append((area, cv2.boxPoints(cv2.minAreaRect(contour))))
+        if not blobs:
+            return []
+        largest = max(area for area, _ in blobs)
+        grasps = []
+        for area, corners in blobs:
+            (cu, cv_), angle, aspect = across_short_edge(corners)
+            score = area / largest
+            if aspect > self.cfg.square_aspect:
+                score *= self.cfg.square_score
+            grasps.append(Grasp(cu + u0, cv_ + v0, angle, score=score))
+        grasps.sort(key=lambda g: g.score, reverse=True)
+        return grasps
+
+    def _region(self, observation: Observation) -> tuple[int, int, np.ndarray]:
+        """The part of the frame to segment, and its top-left pixel."""
+        h, w = observation.height, observation.width
+        u0, v0, u1, v1 = observation.bin_region or (0, 0, w, h)
+        m = self.cfg.margin_px
+        u0, v0 = max(0, u0 + m), max(0, v0 + m)
+        u1, v1 = min(w, u1 - m), min(h, v1 - m)
+        rgb = observation.rgb
+        if rgb.dtype != np.uint8:
+            rgb = np.clip(rgb, 0, 255).astype(np.uint8)
+        return u0, v0, rgb[v0:max(v0, v1), u0:max(u0, u1)]
+
+
+def across_short_edge(corners: np.ndarray) -> tuple[tuple[float, float], float, float]:
+    """For the 4 corners of a rectangle (in order around it): its centre, the image angle of its
+    short side in [0, pi) (the direction the jaws close in), and its short/long side ratio."""
+    p = np.asarray(corners, dtype=float)
+    e1, e2 = p[1] - p[0], p[2] - p[1]
+    l1, l2 = float(np.hypot(*e1)), float(np.hypot(*e2))
+    short, (ls, ll) = (e1, (l1, l2)) if l1 <= l2 else (e2, (l2, l1))
+    angle = math.atan2(short[1], short[0]) % math.pi
+    centre = p.mean(axis=0)
+    return (float(centre[0]), float(centre[1])), angle, (ls / ll if ll > 0 else 1.0)

@@ -1,0 +1,58 @@
+"""The random policy: grasps drawn uniformly in the bin, the data collector's default (as in the paper).
+
+    [policy]
+    type = "random"
+    candidates = 1     # grasps drawn per plan
+    seed = 7           # optional; default: the cell's seed
+
+Each plan draws `candidates` grasps: (u, v) uniform over the bin region (less `margin_px`) and the
+closing angle uniform in [0, pi). The draws come from one generator seeded once, so the same seed
+and the same sequence of plans give the same grasps. All candidates score 0: the order is the draw
+order and means nothing.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from typing import Literal
+
+from pydantic import Field
+
+from adapters.base import Observation
+from policies.base import Grasp, Policy
+from policies.config import PolicyConfig
+
+
+class RandomPolicyConfig(PolicyConfig):
+    type: Literal["random"] = "random"
+    candidates: int = Field(default=1, ge=1, le=1000)
+    """Grasps drawn per plan (more than one lets the failure memory skip a repeat)."""
+    margin_px: int = Field(default=0, ge=0, le=500)
+    """Pixels kept clear of each side of the bin region (the walls)."""
+
+
+class RandomPolicy(Policy):
+    name = "random"
+
+    def __init__(self, cfg):
+        self.cfg: RandomPolicyConfig = cfg.policy
+        self.seed: int = cfg.cell.seed if self.cfg.seed is None else self.cfg.seed
+        self._rng = random.Random(self.seed)
+
+    def rank(self, observation: Observation) -> list[Grasp]:
+        u0, v0, u1, v1 = observation.bin_region or (0, 0, observation.width, observation.height)
+        m = self.cfg.margin_px
+        # pixel centres run from u0 to u1 - 1; a margin too wide for the region collapses to its middle
+        lo_u, hi_u = _span(u0 + m, u1 - 1 - m)
+        lo_v, hi_v = _span(v0 + m, v1 - 1 - m)
+        draw = self._rng.uniform
+        return [Grasp(draw(lo_u, hi_u), draw(lo_v, hi_v), draw(0.0, math.pi), score=0.0)
+                for _ in range(self.cfg.candidates)]
+
+
+def _span(lo: float, hi: float) -> tuple[float, float]:
+    if hi < lo:
+        mid = (lo + hi) / 2
+        return mid, mid
+    return lo, hi
