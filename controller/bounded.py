@@ -39,7 +39,14 @@ class BoundedCaller:
                 continue  # the late answer of a call that already timed out
             if ok:
                 return value
+            if isinstance(value, AdapterError):
+                raise value
             raise AdapterError(f"{_name(fn)}: {type(value).__name__}: {value}") from value
+
+    def call_all(self, timeout_s: float, calls) -> list[Any]:
+        """Several calls `(fn, *args)` made in order in one hand-off (one bound for all); their results.
+        The first that raises ends the batch, and the error names it."""
+        return self.call(timeout_s, _in_order, calls)
 
     def close(self) -> None:
         self._requests.put(_STOP)
@@ -54,6 +61,18 @@ class BoundedCaller:
                 self._results.put((call_id, True, fn(*args, **kwargs)))
             except BaseException as exc:  # noqa: BLE001 - reported to the caller, who routes it to fault
                 self._results.put((call_id, False, exc))
+
+
+def _in_order(calls) -> list[Any]:
+    results = []
+    for fn, *args in calls:
+        try:
+            results.append(fn(*args))
+        except AdapterError:
+            raise
+        except Exception as exc:
+            raise AdapterError(f"{_name(fn)}: {type(exc).__name__}: {exc}") from exc
+    return results
 
 
 def _name(fn: Callable[..., Any]) -> str:

@@ -121,7 +121,7 @@ class PickCycle(StateMachine):
         self.faults = 0
         self.fault_reason: str | None = None
         self.attempt: AttemptInFlight | None = None
-        self.finished: FinishedAttempt | None = None   # set only by the transition that ends an attempt
+        self.finished: FinishedAttempt | None = None   # the outbox of the transition that ended an attempt
         self.pause_requested = False
         self.end_requested: str | None = None          # "stopped", "reset", ...
         self.end_reason: str | None = None
@@ -130,11 +130,11 @@ class PickCycle(StateMachine):
     # ------------------------------------------------------------ derived
     @property
     def state(self) -> str:
-        return self.current_state.id
+        return self.current_state_value  # the value is the id; far cheaper than current_state
 
     @property
     def is_done(self) -> bool:
-        return self.current_state.final
+        return self.current_state_value == "done"
 
     @property
     def failures(self) -> int:
@@ -167,10 +167,12 @@ class PickCycle(StateMachine):
             return "consecutive_failures"
         return None
 
-    # ------------------------------------------------------------ actions
-    def before_transition(self) -> None:
-        self.finished = None
+    def take_finished(self) -> FinishedAttempt | None:
+        """The attempt the last transition ended, once; None when it ended none."""
+        finished, self.finished = self.finished, None
+        return finished
 
+    # ------------------------------------------------------------ actions
     def _begin_attempt(self, grasp: Any = None, t_c_s: float = 0.0) -> None:
         if self.attempt is not None:
             raise RuntimeError("a grasp is already in flight")

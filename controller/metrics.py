@@ -26,17 +26,35 @@ def mpph(successes: int, total_time_s: float) -> float:
     return 3600.0 * successes / total_time_s if total_time_s > 0 else 0.0
 
 
+class Tally:
+    """Running sums over attempt records, so a summary after each attempt costs the same at any count."""
+
+    def __init__(self, records: Iterable[Mapping[str, Any]] = ()):
+        self.n = self.k = 0
+        self.t_c = self.t_e = 0.0
+        self.outcomes: dict[str, int] = {}
+        for r in records:
+            self.add(r)
+
+    def add(self, record: Mapping[str, Any]) -> None:
+        self.n += 1
+        self.k += bool(record["success"])
+        self.t_c += record["t_c_s"]
+        self.t_e += record["t_e_s"]
+        self.outcomes[record["outcome"]] = self.outcomes.get(record["outcome"], 0) + 1
+
+    def totals(self, placed: int | None = None, removed: int | None = None) -> dict[str, Any]:
+        return _totals(self.n, self.k, self.t_c, self.t_e, dict(self.outcomes), placed, removed)
+
+
 def totals(records: Iterable[Mapping[str, Any]], placed: int | None = None, removed: int | None = None) -> dict[str, Any]:
     """Totals over attempt records (dicts with `success`, `outcome`, `t_c_s`, `t_e_s`)."""
-    records = list(records)
-    n = len(records)
-    k = sum(1 for r in records if r["success"])
-    t_c = sum(r["t_c_s"] for r in records)
-    t_e = sum(r["t_e_s"] for r in records)
+    return Tally(records).totals(placed, removed)
+
+
+def _totals(n: int, k: int, t_c: float, t_e: float, outcomes: dict[str, int],
+            placed: int | None, removed: int | None) -> dict[str, Any]:
     lo, hi = wilson(k, n)
-    outcomes: dict[str, int] = {}
-    for r in records:
-        outcomes[r["outcome"]] = outcomes.get(r["outcome"], 0) + 1
     out: dict[str, Any] = {
         "attempts": n,
         "successes": k,

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from adapters.base import ToolTarget
-from controller.metrics import totals
+from controller.metrics import Tally
 from controller.machine import FinishedAttempt
 from policies.base import Grasp
 
@@ -48,9 +48,9 @@ def attempt_record(finished: FinishedAttempt, *, trial: int, gripper: str, polic
     }
 
 
-def trial_summary(trial: int, records: list[dict[str, Any]], *, objects_left: int | None,
+def trial_summary(trial: int, tally: Tally, *, objects_left: int | None,
                   done: bool, reason: str | None) -> dict[str, Any]:
-    t = totals(records)
+    t = tally.totals()
     return {
         "trial": trial,
         "attempts": t["attempts"],

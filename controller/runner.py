@@ -24,7 +24,7 @@ from controller.errors import AdapterError, AdapterTimeout, ConfigError
 from controller.failure_memory import FailureMemory
 from controller.listeners.base import CycleListener, MachineBridge
 from controller.machine import PickCycle
-from controller.metrics import totals
+from controller.metrics import Tally
 from controller.records import ChosenGrasp, attempt_record, trial_summary
 from controller.verify import Verifier
 
@@ -49,7 +49,8 @@ class Runner:
         self.objects_removed = 0
         self.objects_left: int | None = None
         self.records: list[dict[str, Any]] = []
-        self.trial_records: list[dict[str, Any]] = []
+        self.trial_tally = Tally()
+        self.run_tally = Tally()
         self.summaries: list[dict[str, Any]] = []
         self.stopping = False
         self._pending_gripper: str | None = None
@@ -97,7 +98,7 @@ class Runner:
     def run_trial(self, trial: int) -> str | None:
         self.trial = trial
         self.scene_seed = self.cfg.cell.seed + trial - 1
-        self.trial_records = []
+        self.trial_tally = Tally()
         self.objects_left = None
         self.memory.clear()
         self._rng = random.Random(self.scene_seed)
@@ -118,7 +119,7 @@ class Runner:
             if self.machine.is_done:
                 break
             self._steps[self.machine.state]()
-        summary = trial_summary(trial, self.trial_records, objects_left=self.objects_left, done=True, reason=self.machine.end_reason)
+        summary = trial_summary(trial, self.trial_tally, objects_left=self.objects_left, done=True, reason=self.machine.end_reason)
         summary["scene_seed"] = self.scene_seed
         self.summaries.append(summary)
         self._emit("on_summary", self, summary)
@@ -126,45 +127,46 @@ class Runner:
         return self.machine.end_reason
 
     def totals(self) -> dict[str, Any]:
-        out = totals(self.records, placed=self.objects_placed, removed=self.objects_removed)
+        out = self.run_tally.totals(placed=self.objects_placed, removed=self.objects_removed)
         out["trials"] = len(self.summaries)
         return out
 
     # ------------------------------------------------------------ one state's work each
-    def _bound(self, state: str, fn, *args):
-        return self.caller.call(getattr(self.cfg.cycle.timeouts, state), fn, *args)
+    def _work(self, state: str, *calls):
+        """The state's adapter calls, made in order in one bounded hand-off to the worker; their
+        results, or None after the failure was routed to `fault`."""
+        try:
+            return self.caller.call_all(getattr(self.cfg.cycle.timeouts, state), calls)
+        except AdapterTimeout as exc:
+            self.machine.send("timed_out", error=str(exc))
+        except AdapterError as exc:
+            self.machine.send("failed", error=str(exc))
+        return None
 
     def _do_idle(self) -> None:
-        world = self.cell.world
-        placed = self._attempt_call("scene", world.new_scene, self.scene_seed)
-        if placed is None:
+        done = self._work("scene", (self.cell.world.new_scene, self.scene_seed))
+        if done is None:
             return
-        self.objects_placed += placed
-        self.objects_left = placed
+        self.objects_placed += done[0]
+        self.objects_left = done[0]
         self.machine.send("start")
 
     def _do_observe(self) -> None:
         self._apply_swaps()
         world = self.cell.world
-        obs = self._attempt_call("observe", world.capture)
-        if obs is None:
+        done = self._work("observe", (world.capture,), (world.verify_frame,), (world.objects_left,))
+        if done is None:
             return
-        baseline = self._attempt_call("observe", world.verify_frame)
-        if baseline is None:
-            return
-        left = self._attempt_call("observe", world.objects_left)
-        if left is None:
-            return
-        self._observation, self._baseline, self.objects_left = obs, baseline, left
-        self.machine.send("observed", objects_left=left, observation=obs)
+        self._observation, self._baseline, self.objects_left = done
+        self.machine.send("observed", objects_left=self.objects_left, observation=self._observation)
 
     def _do_plan(self) -> None:
         obs = self._observation
         start = time.perf_counter()
-        plan = self._attempt_call("plan", self.cell.policy.plan, obs)
-        if plan is None:
+        done = self._work("plan", (self.cell.policy.plan, obs))
+        if done is None:
             return
-        choice = self.memory.choose(plan.grasps, self.cfg.policy.top_k, self._rng)
+        choice = self.memory.choose(done[0].grasps, self.cfg.policy.top_k, self._rng)
         t_c = time.perf_counter() - start
         if choice is None:
             self.machine.send("no_grasp", t_c_s=t_c)
@@ -174,35 +176,35 @@ class Runner:
         self.machine.send("planned", grasp=self._chosen, t_c_s=t_c)
 
     def _do_approach(self) -> None:
-        motion = self._attempt_call("approach", self.cell.world.approach, self._chosen.target)
-        if motion is None:
+        world = self.cell.world
+        done = self._work("approach", (world.approach, self._chosen.target), (world.truth,))
+        if done is None:
             return
+        motion, truth = done
         if motion.collided:
             self.memory.remember(self._chosen.grasp)
-            self.machine.send("collided", duration_s=motion.duration_s, peak_force_n=motion.peak_force_n,
-                              truth=self._truth())
+            self.machine.send("collided", duration_s=motion.duration_s, peak_force_n=motion.peak_force_n, truth=truth)
         else:
             self.machine.send("reached", duration_s=motion.duration_s)
 
     def _do_close(self) -> None:
         gripper = self.cell.gripper
-        force = self.cfg.gripper.force_n or gripper.profile.default_force_n
-        grip = self._attempt_call("close", gripper.grip, force)
-        if grip is not None:
-            self.machine.send("closed", duration_s=grip.duration_s, has_object=grip.has_object)
+        done = self._work("close", (gripper.grip, self.cfg.gripper.force_n or gripper.profile.default_force_n))
+        if done is not None:
+            self.machine.send("closed", duration_s=done[0].duration_s, has_object=done[0].has_object)
 
     def _do_lift(self) -> None:
-        motion = self._attempt_call("lift", self.cell.world.lift)
-        if motion is not None:
-            self.machine.send("lifted", duration_s=motion.duration_s)
+        done = self._work("lift", (self.cell.world.lift,))
+        if done is not None:
+            self.machine.send("lifted", duration_s=done[0].duration_s)
 
     def _do_verify(self) -> None:
-        after = self._attempt_call("verify", self.cell.world.verify_frame)
-        width = after is not None and self._attempt_call("verify", self.cell.gripper.width)
-        if after is None or width is None:
+        world, gripper = self.cell.world, self.cell.gripper
+        done = self._work("verify", (world.verify_frame,), (gripper.width,), (world.truth,))
+        if done is None:
             return
-        verdict = self.verifier.decide(self.cell.gripper.profile, width, self._baseline, after)
-        truth = self._truth()
+        after, width, truth = done
+        verdict = self.verifier.decide(gripper.profile, width, self._baseline, after)
         if verdict.ok:
             self.memory.clear()
             self.machine.send("verified_ok", verdict=verdict.as_dict(), truth=truth)
@@ -211,23 +213,19 @@ class Runner:
             self.machine.send("verified_empty", verdict=verdict.as_dict(), truth=truth)
 
     def _do_place(self) -> None:
-        motion = self._attempt_call("place", self.cell.world.place, self.cfg.task.place)
-        if motion is None:
+        world = self.cell.world
+        done = self._work("place", (world.place, self.cfg.task.place), (world.objects_left,))
+        if done is None:
             return
-        left = self._attempt_call("place", self.cell.world.objects_left)
-        if left is None:
-            return
+        motion, left = done
         if self.objects_left is not None:
             self.objects_removed += max(0, self.objects_left - left)
         self.objects_left = left
         self.machine.send("placed", duration_s=motion.duration_s, objects_left=left)
 
     def _do_reset(self) -> None:
-        if self._attempt_call("reset", self.cell.gripper.release) is None:
-            return
-        if self._attempt_call("reset", self.cell.world.home) is None:
-            return
-        self.machine.send("reset_done")
+        if self._work("reset", (self.cell.gripper.release,), (self.cell.world.home,)) is not None:
+            self.machine.send("reset_done")
 
     def _do_fault(self) -> None:
         log.warning("fault", reason=self.machine.fault_reason, in_a_row=self.machine.consecutive_faults)
@@ -239,40 +237,24 @@ class Runner:
             self._handle(request)
 
     # ------------------------------------------------------------ helpers
-    def _attempt_call(self, state: str, fn, *args):
-        """The call's result, or None after routing its failure to `fault`."""
-        try:
-            return self._bound(state, fn, *args)
-        except AdapterTimeout as exc:
-            self.machine.send("timed_out", error=str(exc))
-        except AdapterError as exc:
-            self.machine.send("failed", error=str(exc))
-        return None
-
     def _target(self, grasp, obs: Observation) -> ToolTarget:
         cam = obs.camera
         depth = obs.depth_at(grasp.u, grasp.v, default_m=cam.pose[2, 3])
         x, y, z = cam.pixel_to_table(grasp.u, grasp.v, depth)
         return ToolTarget(x, y, z, cam.image_angle_to_yaw(grasp.angle))
 
-    def _truth(self):
-        try:
-            return self._bound("verify", self.cell.world.truth)
-        except AdapterError:
-            return None
-
     def _apply_swaps(self) -> None:
         if self._pending_gripper is not None:
             name, self._pending_gripper = self._pending_gripper, None
             try:
-                self._bound("observe", self.cell.swap_gripper, name)
+                self.caller.call(self.cfg.cycle.timeouts.observe, self.cell.swap_gripper, name)
                 log.info("gripper swapped", gripper=name)
             except AdapterError as exc:
                 log.error("gripper swap failed", gripper=name, error=str(exc))
         if self._pending_policy is not None:
             cfg, self._pending_policy = self._pending_policy, None
             try:
-                self._bound("plan", self.cell.swap_policy, cfg)
+                self.caller.call(self.cfg.cycle.timeouts.plan, self.cell.swap_policy, cfg)
                 self.cfg = self.cfg.replace(policy=cfg.policy)
                 log.info("policy swapped", policy=cfg.policy.type)
             except AdapterError as exc:
@@ -314,14 +296,16 @@ class Runner:
         m = self.machine
         structlog.contextvars.bind_contextvars(attempt=m.attempt_number)
         self._emit("on_transition", self, event, source, target, data)
-        if m.finished is not None:
-            record = attempt_record(m.finished, trial=self.trial, gripper=self.gripper_name,
+        finished = m.take_finished()
+        if finished is not None:
+            record = attempt_record(finished, trial=self.trial, gripper=self.gripper_name,
                                     policy=self.policy_name, scene_seed=self.scene_seed,
                                     objects=self.cfg.task.objects)
             self.records.append(record)
-            self.trial_records.append(record)
+            self.trial_tally.add(record)
+            self.run_tally.add(record)
             self._emit("on_attempt", self, record)
-            summary = trial_summary(self.trial, self.trial_records, objects_left=self.objects_left,
+            summary = trial_summary(self.trial, self.trial_tally, objects_left=self.objects_left,
                                     done=False, reason=None)
             self._emit("on_summary", self, summary)
 

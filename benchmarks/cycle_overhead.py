@@ -1,0 +1,130 @@
+"""The pick cycle's control overhead: cycles per second with scripted adapters that return at once.
+
+    .venv/bin/python benchmarks/cycle_overhead.py [--cycles 2000] [--repeats 3]
+
+Three figures, measured in the same process so that their ratios hold on a noisy machine:
+- machine: the declared state machine alone, one cycle of events per loop (python-statemachine's cost);
+- adapters: the scripted adapter calls of one cycle made directly, no machine, no worker thread;
+- runner: the full cycle — runner, bounded calls on the worker thread, failure memory, verify step,
+  records and summaries, one listener — i.e. what `graspcell run` does per attempt.
+Writes benchmarks/results/cycle_overhead.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from adapters.base import ToolTarget  # noqa: E402
+from controller.cell import Cell  # noqa: E402
+from controller.config import build_config  # noqa: E402
+from controller.listeners.base import CycleListener  # noqa: E402
+from controller.machine import PickCycle  # noqa: E402
+from controller.runner import Runner  # noqa: E402
+from controller.verify import Verifier  # noqa: E402
+
+SUCCESS_CYCLE = ["observed", "planned", "reached", "closed", "lifted", "verified_ok", "placed"]
+
+
+def config(cycles: int):
+    return build_config({
+        "world": {"type": "scripted", "script": ["success"]},
+        "gripper": {"type": "scripted"},
+        "policy": {"type": "scripted", "fixed": True},
+        "task": {"num_objects": 10, "attempts": cycles, "place": "back"},
+        "bus": {"enabled": False},
+    }, "<benchmark>")
+
+
+def bench_machine(cycles: int) -> float:
+    m = PickCycle(budget=cycles + 1)
+    m.send("start")
+    start = time.perf_counter()
+    for _ in range(cycles):
+        for event in SUCCESS_CYCLE:
+            m.send(event, objects_left=5) if event == "observed" else m.send(event)
+    return cycles / (time.perf_counter() - start)
+
+
+def bench_adapters(cycles: int) -> float:
+    cfg = config(cycles)
+    with Cell(cfg) as cell:
+        world, gripper, policy = cell.world, cell.gripper, cell.policy
+        verifier = Verifier(cfg.verify)
+        world.new_scene(0)
+        target = ToolTarget(0.0, 0.0, 0.0, 0.0)
+        start = time.perf_counter()
+        for _ in range(cycles):
+            obs = world.capture()
+            before = world.verify_frame()
+            world.objects_left()
+            policy.plan(obs)
+            world.approach(target)
+            gripper.grip(30.0)
+            world.lift()
+            after = world.verify_frame()
+            verifier.decide(gripper.profile, gripper.width(), before, after)
+            world.truth()
+            world.place("back")
+            world.objects_left()
+        return cycles / (time.perf_counter() - start)
+
+
+class Count(CycleListener):
+    def __init__(self):
+        self.n = 0
+
+    def on_attempt(self, runner, record):
+        self.n += 1
+
+
+def bench_runner(cycles: int) -> float:
+    cfg = config(cycles)
+    with Cell(cfg) as cell:
+        counter = Count()
+        runner = Runner(cfg, cell, [counter])
+        start = time.perf_counter()
+        runner.run(trials=1)
+        elapsed = time.perf_counter() - start
+    assert counter.n == cycles, counter.n
+    return cycles / elapsed
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cycles", type=int, default=2000)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "cycle_overhead.json"))
+    args = ap.parse_args()
+    import structlog
+
+    structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(40))  # warnings off the clock
+    figures = {}
+    for name, fn in (("machine", bench_machine), ("adapters", bench_adapters), ("runner", bench_runner)):
+        runs = [fn(args.cycles) for _ in range(args.repeats)]
+        figures[name] = {"cycles_per_s_median": statistics.median(runs), "cycles_per_s_max": max(runs), "runs": runs}
+        print(f"{name:9s} {statistics.median(runs):9.0f} cycles/s (best {max(runs):.0f}, {args.repeats} runs of {args.cycles})")
+    r = figures["runner"]["cycles_per_s_median"]
+    per_cycle_ms = 1000 / r
+    machine_share = (1000 / figures["machine"]["cycles_per_s_median"]) / per_cycle_ms
+    adapter_share = (1000 / figures["adapters"]["cycles_per_s_median"]) / per_cycle_ms
+    print(f"runner: {per_cycle_ms:.3f} ms per cycle; machine {100 * machine_share:.0f}% of it, "
+          f"scripted adapter work {100 * adapter_share:.0f}%; target >= 500 cycles/s: {'met' if r >= 500 else 'NOT met'}")
+    doc = {"benchmark": "cycle_overhead", "cycles": args.cycles, "repeats": args.repeats, "figures": figures,
+           "runner_ms_per_cycle": per_cycle_ms, "machine_share": machine_share, "adapter_share": adapter_share,
+           "target_cycles_per_s": 500, "python": platform.python_version(), "machine": platform.machine()}
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(doc, indent=2) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
