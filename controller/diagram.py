@@ -20,10 +20,22 @@ def transitions(machine_cls=PickCycle) -> list[tuple[str, str, str, str]]:
     return out
 
 
-def mermaid(machine_cls=PickCycle) -> str:
-    lines = ["stateDiagram-v2", "    [*] --> idle"]
+def edges(machine_cls=PickCycle) -> dict[tuple[str, str], str]:
+    """One labelled edge per (source, target): its events joined, guards in brackets; a
+    self-transition is a request held until the next safe point."""
+    grouped: dict[tuple[str, str], list[str]] = {}
     for source, target, event, guard in transitions(machine_cls):
         label = f"{event} [{guard}]" if guard else event
+        grouped.setdefault((source, target), []).append(label)
+    return {
+        key: " / ".join(labels) + (" (held)" if key[0] == key[1] else "")
+        for key, labels in grouped.items()
+    }
+
+
+def mermaid(machine_cls=PickCycle) -> str:
+    lines = ["stateDiagram-v2", "    [*] --> idle"]
+    for (source, target), label in edges(machine_cls).items():
         lines.append(f"    {source} --> {target}: {label}")
     lines.append("    done --> [*]")
     return "\n".join(lines) + "\n"
@@ -32,9 +44,9 @@ def mermaid(machine_cls=PickCycle) -> str:
 def dot(machine_cls=PickCycle) -> str:
     lines = ["digraph pick_cycle {", "  rankdir=LR;", '  node [shape=box, style=rounded, fontname="Helvetica"];',
              '  done [shape=doublecircle];']
-    for source, target, event, guard in transitions(machine_cls):
-        label = f"{event}\\n[{guard}]" if guard else event
-        lines.append(f'  {source} -> {target} [label="{label}", fontsize=9];')
+    for (source, target), label in edges(machine_cls).items():
+        style = ", style=dashed, color=gray40" if source == target or target == "fault" else ""
+        lines.append(f'  {source} -> {target} [label="{label}", fontsize=9{style}];')
     lines.append("}")
     return "\n".join(lines) + "\n"
 
