@@ -1,7 +1,13 @@
-"""`graspcell run`: the clutter-removal daemon.
+"""`graspcell run`: the clutter-removal daemon, one process per cell.
 
     graspcell run --set world.type=scripted --set gripper.type=scripted --set policy.type=scripted \
         --trials 1 --out runs/dry
+    graspcell run --forever          # a new scene after each trial, until `stop` or SIGINT/SIGTERM
+
+With `[bus] enabled` the cell publishes its status and answers commands on Zenoh (controller/bus.py).
+SIGINT/SIGTERM ask for a stop: the attempt in flight finishes, the trial ends at the next safe point,
+its final summary is published, everything is undeclared and the session closed before the process
+exits 0. A second signal stops at once (exit 130).
 """
 
 from __future__ import annotations
@@ -30,15 +36,24 @@ def run_job(cfg: Config, *, trials: int | None = None, forever: bool = False, ou
     trials = trials or cfg.task.trials
     log.info("config", cell=cfg.cell.id, source=cfg.source, overrides=list(cfg.overrides), resolved=cfg.to_dict())
     all_listeners: list[CycleListener] = [LogListener(), *(listeners or [])]
-    with Cell(cfg) as cell:
-        runner = Runner(cfg, cell, all_listeners)
-        restore = _stop_on_signals(runner) if install_signals else None
-        try:
-            totals = runner.run(trials=trials, forever=forever)
-        finally:
-            if restore:
-                restore()
-        resolved = runner.cfg.to_dict()
+    bus = _open_bus(cfg)
+    try:
+        if bus is not None:
+            from controller.listeners.bus import BusPublisher
+
+            all_listeners.append(BusPublisher(bus, cfg))
+        with Cell(cfg) as cell:
+            runner = Runner(cfg, cell, all_listeners)
+            restore = _stop_on_signals(runner) if install_signals else None
+            try:
+                totals = runner.run(trials=trials, forever=forever)
+            finally:
+                if restore:
+                    restore()
+            resolved = runner.cfg.to_dict()
+    finally:
+        if bus is not None:
+            bus.close()  # undeclares the token, queryables and publishers: no hang at exit
     table = summary_table(totals, title=f"graspcell run — cell {cfg.cell.id}")
     print_table(table)
     if out_dir is not None:
@@ -46,6 +61,16 @@ def run_job(cfg: Config, *, trials: int | None = None, forever: bool = False, ou
         path = write_results(out_dir, doc, table)
         log.info("results written", path=str(path))
     return totals
+
+
+def _open_bus(cfg: Config):
+    if not cfg.bus.enabled:
+        return None
+    from controller.bus import BusSession
+
+    bus = BusSession.open(cfg.bus, name=cfg.cell.id)
+    log.info("bus open", cell=cfg.cell.id, mode=bus.plan.mode, listen=bus.plan.listen, connect=bus.plan.connect)
+    return bus
 
 
 def _stop_on_signals(runner: Runner):

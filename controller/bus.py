@@ -1,0 +1,256 @@
+"""The Zenoh side of the cell: sessions from `[bus]`, the key space, and declarations that are always undone.
+
+    with BusSession.open(cfg.bus, name="cell0") as bus:
+        state = bus.publisher(keys.state("cell0"))           # reliable, BLOCK congestion
+        bus.queryable(keys.cmd("cell0"), on_query)
+        bus.token(keys.alive("cell0"))
+        state.put(messages.encode(msg), schema=messages.STATE)
+
+Facts measured here (docs/../shared notes): zenoh's defaults listen on every interface and scout by
+multicast, so the config pins both; a callback subscriber or queryable still declared at interpreter
+exit hangs the process, so `close()` undeclares everything and closes the session, and every user
+closes in `finally` (the context manager does).
+
+Local layout: the first cell on a host listens on the hub port (tcp/127.0.0.1:7447); a later cell
+finds the port taken, listens on a free one and connects to the first, which forwards for clients
+(`watch`, `send`, a user's own script) connected to it in client mode.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import structlog
+import zenoh
+
+from controller import endpoints
+from controller.errors import BusError
+
+log = structlog.get_logger("graspcell.bus")
+
+ROOT = "graspcell"
+
+
+class keys:
+    """The key space `graspcell/<cell>/...` (contract section 3)."""
+
+    @staticmethod
+    def state(cell: str) -> str:
+        return f"{ROOT}/{cell}/status/state"
+
+    @staticmethod
+    def attempt(cell: str) -> str:
+        return f"{ROOT}/{cell}/status/attempt"
+
+    @staticmethod
+    def summary(cell: str) -> str:
+        return f"{ROOT}/{cell}/status/summary"
+
+    @staticmethod
+    def status(cell: str = "*") -> str:
+        return f"{ROOT}/{cell}/status/**"
+
+    @staticmethod
+    def frames(cell: str) -> str:
+        return f"{ROOT}/{cell}/camera/rgb"
+
+    @staticmethod
+    def cmd(cell: str) -> str:
+        return f"{ROOT}/{cell}/cmd"
+
+    @staticmethod
+    def info(cell: str) -> str:
+        return f"{ROOT}/{cell}/info"
+
+    @staticmethod
+    def alive(cell: str = "*") -> str:
+        return f"{ROOT}/{cell}/alive"
+
+    @staticmethod
+    def cell_of(key: str) -> str | None:
+        parts = str(key).split("/")
+        return parts[1] if len(parts) > 2 and parts[0] == ROOT else None
+
+
+@dataclass(frozen=True)
+class SessionPlan:
+    """What a session will be opened with, after the hub fallback was decided."""
+
+    mode: str
+    listen: list[str]
+    connect: list[str]
+    scouting: bool = False
+    require_connect: bool = False
+    connect_timeout_s: float = 3.0
+    fell_back_from: list[str] = field(default_factory=list)
+
+    def zenoh_config(self) -> zenoh.Config:
+        conf = zenoh.Config()
+        settings: dict[str, Any] = {
+            "mode": self.mode,
+            "listen/endpoints": self.listen,
+            "connect/endpoints": self.connect,
+            "scouting/multicast/enabled": self.scouting,
+            "scouting/gossip/enabled": self.scouting,
+        }
+        if self.require_connect and self.connect:
+            settings["connect/exit_on_failure"] = True
+            settings["connect/timeout_ms"] = int(self.connect_timeout_s * 1000)
+        for key, value in settings.items():
+            try:
+                conf.insert_json5(key, json.dumps(value))
+            except zenoh.ZError as exc:  # the endpoints passed config validation; this is zenoh's word
+                raise BusError(f"bus.{key.split('/')[0]}: zenoh refused {value!r}: {_first_line(exc)}") from None
+        return conf
+
+
+def plan_session(bus, *, listen: bool = True) -> SessionPlan:
+    """The session a `[bus]` section asks for; a taken hub port turns into a connection to it."""
+    listen_on = list(bus.listen) if listen else []
+    connect = list(bus.connect)
+    fell_back: list[str] = []
+    if listen_on and bus.hub_fallback and bus.mode != "client":
+        kept = []
+        for ep in listen_on:
+            if endpoints.port_taken(ep):
+                fell_back.append(ep)
+                connect.append(ep)
+                kept.append(endpoints.with_port(ep, 0))
+            else:
+                kept.append(ep)
+        listen_on = kept
+    return SessionPlan(bus.mode, listen_on, list(dict.fromkeys(connect)), bus.scouting,
+                       bus.require_connect, bus.connect_timeout_s, fell_back)
+
+
+def client_plan(connect: list[str], mode: str = "client", timeout_s: float = 3.0) -> SessionPlan:
+    """A tool's session (watch, send): no listener, connected to the given endpoints."""
+    return SessionPlan(mode, [], [endpoints.check_endpoint(e) for e in connect], False, True, timeout_s)
+
+
+class Publisher:
+    """A declared zenoh publisher that puts JSON with its schema id as the encoding's schema."""
+
+    def __init__(self, pub: zenoh.Publisher, key: str):
+        self._pub = pub
+        self.key = key
+
+    @property
+    def matched(self) -> bool:
+        return bool(self._pub.matching_status.matching)
+
+    def put(self, payload: bytes, schema: str | None = None) -> None:
+        enc = zenoh.Encoding.APPLICATION_JSON.with_schema(schema) if schema else None
+        self._pub.put(payload, encoding=enc)
+
+    def put_bytes(self, payload: bytes, encoding: str) -> None:
+        self._pub.put(payload, encoding=zenoh.Encoding(encoding))
+
+
+class BusSession:
+    """One zenoh session plus everything declared on it, undeclared in reverse order by `close()`."""
+
+    def __init__(self, session: zenoh.Session, plan: SessionPlan, name: str):
+        self.session = session
+        self.plan = plan
+        self.name = name
+        self._declared: list[Any] = []
+        self._lock = threading.Lock()
+        self._closed = False
+
+    @classmethod
+    def open(cls, plan_or_bus, name: str = "graspcell") -> "BusSession":
+        plan = plan_or_bus if isinstance(plan_or_bus, SessionPlan) else plan_session(plan_or_bus)
+        if plan.fell_back_from:
+            log.info("hub port taken; connecting to it", hub=plan.fell_back_from, listen=plan.listen)
+        try:
+            session = zenoh.open(plan.zenoh_config())
+        except zenoh.ZError as exc:
+            where = f"listen {plan.listen}" if plan.listen else f"connect {plan.connect}"
+            raise BusError(f"bus: cannot open a zenoh session ({where}): {_first_line(exc)}") from None
+        return cls(session, plan, name)
+
+    # ------------------------------------------------------------ declarations
+    def publisher(self, key: str, *, reliable: bool = True) -> Publisher:
+        """`reliable`: BLOCK congestion (state, attempts, summaries); off: DROP (frames)."""
+        congestion = zenoh.CongestionControl.BLOCK if reliable else zenoh.CongestionControl.DROP
+        pub = self.session.declare_publisher(key, congestion_control=congestion,
+                                             reliability=zenoh.Reliability.RELIABLE,
+                                             express=reliable)
+        self._keep(pub)
+        return Publisher(pub, key)
+
+    def queryable(self, key: str, callback: Callable[[zenoh.Query], None]) -> None:
+        self._keep(self.session.declare_queryable(key, _guarded(callback, key)))
+
+    def subscriber(self, key: str, callback: Callable[[zenoh.Sample], None]) -> None:
+        self._keep(self.session.declare_subscriber(key, _guarded(callback, key)))
+
+    def liveliness_subscriber(self, key: str, callback: Callable[[zenoh.Sample], None]) -> None:
+        """Sees PUT when a token appears (and for those already there), DELETE when it goes."""
+        self._keep(self.session.liveliness().declare_subscriber(key, _guarded(callback, key), history=True))
+
+    def token(self, key: str) -> None:
+        self._keep(self.session.liveliness().declare_token(key))
+
+    def connected(self) -> bool:
+        info = self.session.info
+        return bool(info.peers_zid() or info.routers_zid())
+
+    def wait_matched(self, pub: Publisher, timeout_s: float) -> bool:
+        """Wait (polling every 5 ms, bounded) until a subscriber matches `pub`; declarations propagate
+        asynchronously and a put before that is lost to the newcomer."""
+        deadline = time.monotonic() + timeout_s
+        while not pub.matched:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.005)
+        return True
+
+    # ------------------------------------------------------------ lifecycle
+    def close(self) -> None:
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            declared, self._declared = self._declared[::-1], []
+        for obj in declared:
+            try:
+                obj.undeclare()
+            except zenoh.ZError as exc:
+                log.debug("undeclare failed", error=_first_line(exc))
+        self.session.close()
+
+    def __enter__(self) -> "BusSession":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def _keep(self, obj: Any) -> None:
+        with self._lock:
+            if self._closed:
+                obj.undeclare()
+                raise BusError("bus: session already closed")
+            self._declared.append(obj)
+
+
+def _guarded(callback: Callable[[Any], None], key: str) -> Callable[[Any], None]:
+    """Zenoh prints and swallows callback exceptions; log them with the key instead."""
+
+    def run(arg: Any) -> None:
+        try:
+            callback(arg)
+        except Exception as exc:  # noqa: BLE001 - a callback must never take the session thread down
+            log.error("bus callback failed", key=key, error=f"{type(exc).__name__}: {exc}")
+
+    return run
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    return text.split(" at /")[0]  # zenoh appends Rust source locations

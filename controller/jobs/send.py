@@ -1,0 +1,73 @@
+"""`graspcell send CELL COMMAND [ARGS]`: one command to a running cell; prints its reply.
+
+    graspcell send cell0 status
+    graspcell send cell0 gripper '{"name": "omni2"}'       # or: gripper name=omni2
+    graspcell send cell0 policy name=heuristic
+    graspcell send cell0 info                              # the resolved config, versions, schema ids
+    graspcell send cell1 stop --connect tcp/10.0.0.5:7447  # a cell reporting to a router elsewhere
+
+Exit 0 only when the reply says ok; 1 when it says no or no cell answered; 2 for bad arguments.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+from typing import Any
+
+from controller.commands import COMMANDS
+from controller.config import CELL_ID_PATTERN
+from controller.errors import BadInput, BusError, CommandError
+
+
+def parse_args(words: list[str]) -> dict[str, Any]:
+    """ARGS as one JSON object, or as `key=value` words (values are strings)."""
+    if not words:
+        return {}
+    if len(words) == 1 and words[0].lstrip().startswith("{"):
+        try:
+            args = json.loads(words[0])
+        except json.JSONDecodeError as exc:
+            raise CommandError(f"ARGS '{words[0]}': not JSON: {exc.msg}; e.g. '{{\"name\": \"omni2\"}}' or name=omni2") from None
+        if not isinstance(args, dict):
+            raise CommandError(f"ARGS '{words[0]}': must be a JSON object")
+        return args
+    args = {}
+    for word in words:
+        key, sep, value = word.partition("=")
+        if not sep or not key:
+            raise CommandError(f"ARGS '{word}': expected key=value or one JSON object, e.g. name=omni2")
+        args[key] = value
+    return args
+
+
+def send(cell: str, command: str, args: dict[str, Any], *, connect: list[str], mode: str = "client",
+         timeout_s: float = 5.0) -> dict[str, Any]:
+    """The cell's reply (a graspcell.reply/1 or, for `info`, graspcell.info/1 message)."""
+    from controller.bus import BusSession, client_plan, keys
+
+    if not re.match(CELL_ID_PATTERN, cell):
+        raise BadInput(f"CELL '{cell}': a cell id is letters, digits, '-' and '_'")
+    if command not in COMMANDS and command != "info":
+        raise CommandError(f"COMMAND '{command}': unknown; known: {', '.join(COMMANDS)}, info")
+    key = keys.info(cell) if command == "info" else keys.cmd(cell)
+    payload = None if command == "info" else json.dumps({"command": command, "args": args})
+    with BusSession.open(client_plan(connect, mode, timeout_s), name="send") as bus:
+        querier = bus.session.declare_querier(key, timeout=timeout_s)
+        try:
+            # Declarations propagate asynchronously: a query sent before the cell's queryable is
+            # known here gets no reply at all, so wait (bounded) for it to match.
+            deadline = time.monotonic() + timeout_s
+            while not querier.matching_status.matching:
+                if time.monotonic() >= deadline:
+                    raise BusError(f"no cell '{cell}' on the bus at {', '.join(connect)} within {timeout_s:g} s; "
+                                   "is `graspcell run` running (with [bus] enabled)?")
+                time.sleep(0.005)
+            for reply in querier.get(payload=payload):
+                if reply.ok is not None:
+                    return json.loads(reply.ok.payload.to_string())
+                raise BusError(f"cell '{cell}': {reply.err.payload.to_string()}")
+        finally:
+            querier.undeclare()
+    raise BusError(f"cell '{cell}' did not reply within {timeout_s:g} s")

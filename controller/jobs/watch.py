@@ -1,0 +1,157 @@
+"""`graspcell watch [--cell ID] [--format table|json]`: the status streams of one or all cells.
+
+    graspcell watch                         # live table of every cell on the local hub
+    graspcell watch --cell cell0 --format json | jq .state
+    graspcell watch --connect tcp/10.0.0.5:7447 --for 60
+
+`table` redraws a rich table (state, trial, attempt, gripper, policy, the last outcomes, the running
+summary, alive or gone); `json` prints every message as one JSON line, plus a `graspcell.presence/1`
+line when a cell's liveliness token appears or disappears. Late joiners first ask each cell's cache
+for its last state and summary. Ctrl-C ends it (exit 0).
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+from controller import messages as msgs
+
+_TICK_S = 0.25
+
+
+@dataclass
+class CellView:
+    """What the watcher knows of one cell."""
+
+    cell: str
+    alive: bool | None = None
+    state: dict[str, Any] | None = None
+    summary: dict[str, Any] | None = None
+    outcomes: list[str] = field(default_factory=list)   # the last few, newest last
+
+    def take(self, message: dict[str, Any]) -> None:
+        schema = message.get("schema")
+        if schema == msgs.STATE and _newer(message, self.state):
+            self.state = message
+        elif schema == msgs.SUMMARY and _newer(message, self.summary):
+            self.summary = message
+        elif schema == msgs.ATTEMPT:
+            self.outcomes = (self.outcomes + [str(message.get("outcome"))])[-6:]
+        elif schema == msgs.PRESENCE:
+            self.alive = bool(message.get("alive"))
+
+
+def _newer(message: dict[str, Any], current: dict[str, Any] | None) -> bool:
+    # the cache reply and a live publication can arrive in either order
+    return current is None or message.get("seq", 0) >= current.get("seq", 0)
+
+
+def watch(*, connect: list[str], cell: str | None = None, fmt: str = "table", mode: str = "client",
+          duration_s: float | None = None, count: int | None = None, out=None,
+          on_ready: Callable[[], None] | None = None) -> int:
+    """Runs until Ctrl-C, `duration_s` or `count` messages printed; returns how many it printed."""
+    from controller.bus import BusSession, client_plan, keys
+
+    out = out or sys.stdout
+    inbox: queue.SimpleQueue[dict[str, Any]] = queue.SimpleQueue()
+    target = cell or "*"
+    views: dict[str, CellView] = {}
+    printed = 0
+    with BusSession.open(client_plan(connect, mode), name="watch") as bus:
+        bus.subscriber(keys.status(target), lambda s: _queue_payload(inbox, s.payload.to_bytes()))
+        bus.liveliness_subscriber(keys.alive(target), lambda s: inbox.put(_presence(s)))
+        for reply in bus.session.get(keys.status(target), timeout=2.0):   # the caches: last state, summary
+            if reply.ok is not None:
+                _queue_payload(inbox, reply.ok.payload.to_bytes())
+        if on_ready:
+            on_ready()
+        deadline = None if duration_s is None else time.monotonic() + duration_s
+        live = _Table(views, out) if fmt == "table" else None
+        try:
+            if live:
+                live.start()
+            while (deadline is None or time.monotonic() < deadline) and (count is None or printed < count):
+                try:
+                    message = inbox.get(timeout=_TICK_S)
+                except queue.Empty:
+                    continue
+                name = message.get("cell")
+                if not isinstance(name, str):
+                    continue
+                views.setdefault(name, CellView(name)).take(message)
+                printed += 1
+                if live:
+                    live.refresh()
+                else:
+                    out.write(json.dumps(message, separators=(",", ":")) + "\n")
+                    out.flush()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            if live:
+                live.stop()
+    return printed
+
+
+def _queue_payload(inbox: queue.SimpleQueue, payload: bytes) -> None:
+    try:
+        inbox.put(msgs.decode(payload))
+    except ValueError:
+        pass  # not a graspcell message: a reader ignores what it cannot read
+
+
+def _presence(sample) -> dict[str, Any]:
+    import zenoh
+
+    from controller.bus import keys
+
+    return {"schema": msgs.PRESENCE, "cell": keys.cell_of(sample.key_expr),
+            "alive": sample.kind == zenoh.SampleKind.PUT, "t": round(time.time(), 6)}
+
+
+class _Table:
+    """The live terminal table (rich); redrawn at most every tick."""
+
+    def __init__(self, views: dict[str, CellView], out):
+        from rich.console import Console
+        from rich.live import Live
+
+        self.views = views
+        self._live = Live(self._render(), console=Console(file=out), refresh_per_second=4, transient=False)
+
+    def start(self) -> None:
+        self._live.start()
+
+    def stop(self) -> None:
+        self._live.update(self._render())
+        self._live.stop()
+
+    def refresh(self) -> None:
+        self._live.update(self._render())
+
+    def _render(self):
+        from rich.table import Table
+
+        table = Table(title="graspcell cells", expand=False)
+        for name in ("cell", "alive", "trial", "state", "attempt", "gripper", "policy", "last outcomes",
+                     "attempts", "success", "MPPH", "left", "end"):
+            table.add_column(name)
+        for name in sorted(self.views):
+            v = self.views[name]
+            s, m = v.state or {}, v.summary or {}
+            rate = f"{100 * m['success_rate']:.0f}%" if isinstance(m.get("success_rate"), (int, float)) else ""
+            alive = {True: "[green]yes[/]", False: "[red]gone[/]", None: "?"}[v.alive]
+            table.add_row(name, alive, _s(s.get("trial")), _s(s.get("state")), _s(s.get("attempt")),
+                          _s(s.get("gripper")), _s(s.get("policy")), " ".join(v.outcomes),
+                          _s(m.get("attempts")), rate, f"{m['mpph']:.0f}" if "mpph" in m else "",
+                          _s(m.get("objects_left")), _s(m.get("reason")) if m.get("done") else "")
+        return table
+
+
+def _s(value: Any) -> str:
+    return "" if value is None else str(value)

@@ -1,0 +1,190 @@
+"""The cell on the bus, as a listener: status streams out, commands in; no state knows it exists.
+
+    with BusSession.open(cfg.bus, name=cfg.cell.id) as bus:
+        runner = Runner(cfg, cell, listeners=[BusPublisher(bus, cfg)])
+        runner.run()
+
+On run start it declares the publishers, the `cmd` and `info` queryables, a queryable over
+`status/**` that answers late joiners with the last message of each status key, and the liveliness
+token `alive`. Publishing happens on the runner thread, right after the transition it reports; the
+queryables answer on zenoh's threads and only read what the runner thread wrote, under a lock.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import threading
+import time
+from importlib import metadata
+from typing import TYPE_CHECKING, Any
+
+import structlog
+import zenoh
+
+from controller import messages as msgs
+from controller.bus import BusSession, Publisher, keys
+from controller.commands import CommandDesk
+from controller.listeners.base import CycleListener
+
+if TYPE_CHECKING:  # pragma: no cover
+    from controller.runner import Runner
+
+log = structlog.get_logger("graspcell.bus")
+
+
+class BusPublisher(CycleListener):
+    def __init__(self, bus: BusSession, cfg):
+        self.bus = bus
+        self.bus_cfg = cfg.bus
+        self.cell = cfg.cell.id
+        self.seq = msgs.Sequencer()
+        self.runner: "Runner | None" = None
+        self.desk: CommandDesk | None = None
+        self._pubs: dict[str, Publisher] = {}
+        self._last: dict[str, dict[str, Any]] = {}   # status key -> its last message (late joiners)
+        self._lock = threading.Lock()
+        self._versions: dict[str, str] = {}
+        self._started_t = 0.0
+        self._put_errors = 0
+        self.published = 0
+
+    # ------------------------------------------------------------ lifecycle
+    def on_run_start(self, runner: "Runner") -> None:
+        from controller.results import code_version
+
+        self.runner = runner
+        self.desk = CommandDesk(runner, self._status)
+        self._started_t = time.time()
+        self._versions = {"graspcell": code_version(), "python": platform.python_version(),
+                          "eclipse-zenoh": _version("eclipse-zenoh"),
+                          "python-statemachine": _version("python-statemachine")}
+        c = self.cell
+        for key in (keys.state(c), keys.attempt(c), keys.summary(c)):
+            self._pubs[key] = self.bus.publisher(key, reliable=True)
+        if self.bus_cfg.publish_frames:
+            self._pubs[keys.frames(c)] = self.bus.publisher(keys.frames(c), reliable=False)
+        self.bus.queryable(keys.cmd(c), self._on_cmd)
+        self.bus.queryable(keys.info(c), self._on_info)
+        self.bus.queryable(keys.status(c), self._on_status_query)
+        self.bus.token(keys.alive(c))   # last: once it is seen, the queryables are there too
+        if self.bus_cfg.match_wait_s > 0 and self.bus.connected():
+            matched = self.bus.wait_matched(self._pubs[keys.state(c)], self.bus_cfg.match_wait_s)
+            log.debug("state subscribers", matched=matched)
+
+    def on_run_end(self, runner: "Runner", totals: dict[str, Any]) -> None:
+        log.debug("bus publisher done", published=self.published, put_errors=self._put_errors)
+
+    # ------------------------------------------------------------ status out
+    def on_trial_start(self, runner: "Runner") -> None:
+        self._publish_state(runner, event="trial_start", prev=None, state=runner.state)
+
+    def on_transition(self, runner: "Runner", event: str, source: str, target: str, data: dict[str, Any]) -> None:
+        self._publish_state(runner, event=event, prev=source, state=target)
+        if event == "observed" and keys.frames(self.cell) in self._pubs and "observation" in data:
+            self._publish_frame(data["observation"])
+
+    def on_attempt(self, runner: "Runner", record: dict[str, Any]) -> None:
+        key = keys.attempt(self.cell)
+        self._put(key, msgs.attempt_message(self.cell, self.seq.next(key), record), msgs.ATTEMPT)
+
+    def on_summary(self, runner: "Runner", summary: dict[str, Any]) -> None:
+        key = keys.summary(self.cell)
+        self._put(key, msgs.summary_message(self.cell, self.seq.next(key), summary), msgs.SUMMARY)
+
+    def _publish_state(self, runner: "Runner", *, event: str | None, prev: str | None, state: str) -> None:
+        key = keys.state(self.cell)
+        m = runner.machine
+        message = msgs.state_message(
+            self.cell, self.seq.next(key), state=state, prev=prev, event=event,
+            attempt=m.attempt_number if m else None, gripper=runner.gripper_name, policy=runner.policy_name,
+            trial=runner.trial, objects_left=runner.objects_left, pending=_pending(runner))
+        self._put(key, message, msgs.STATE)
+
+    def _put(self, key: str, message: dict[str, Any], schema: str) -> None:
+        with self._lock:
+            self._last[key] = message
+        try:
+            self._pubs[key].put(msgs.encode(message), schema=schema)
+            self.published += 1
+        except zenoh.ZError as exc:  # an observer's failure must not stop the cycle
+            self._put_errors += 1
+            if self._put_errors == 1:
+                log.error("bus publish failed", key=key, error=str(exc).splitlines()[0])
+
+    def _publish_frame(self, observation) -> None:
+        import cv2
+
+        bgr = cv2.cvtColor(observation.rgb, cv2.COLOR_RGB2BGR)
+        ok, jpeg = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, self.bus_cfg.frame_quality])
+        if ok:
+            try:
+                self._pubs[keys.frames(self.cell)].put_bytes(jpeg.tobytes(), "image/jpeg")
+            except zenoh.ZError:
+                self._put_errors += 1
+
+    # ------------------------------------------------------------ queries in (zenoh threads)
+    def _on_cmd(self, query: zenoh.Query) -> None:
+        payload = query.payload.to_bytes() if query.payload is not None else None
+        body = self.desk.handle(payload)
+        if body["ok"]:
+            log.info("command", cell=self.cell, command=body["command"], applies=body.get("applies"))
+        else:
+            log.warning("command refused", cell=self.cell, command=body.get("command"), error=body["error"])
+        self._reply(query, keys.cmd(self.cell), body)
+
+    def _on_info(self, query: zenoh.Query) -> None:
+        r = self.runner
+        key = keys.info(self.cell)
+        message = msgs.info_message(
+            self.cell, self.seq.next(key), config=r.cfg.to_dict(), versions=self._versions,
+            keys={"state": keys.state(self.cell), "attempt": keys.attempt(self.cell),
+                  "summary": keys.summary(self.cell), "frames": keys.frames(self.cell),
+                  "cmd": keys.cmd(self.cell), "info": key, "alive": keys.alive(self.cell)},
+            pid=os.getpid(), started_t=self._started_t, publish_frames=self.bus_cfg.publish_frames)
+        query.reply(key, msgs.encode(message), encoding=zenoh.Encoding.APPLICATION_JSON.with_schema(msgs.INFO))
+
+    def _on_status_query(self, query: zenoh.Query) -> None:
+        with self._lock:
+            last = dict(self._last)
+        schemas = {keys.state(self.cell): msgs.STATE, keys.attempt(self.cell): msgs.ATTEMPT,
+                   keys.summary(self.cell): msgs.SUMMARY}
+        for key, message in last.items():
+            if zenoh.KeyExpr(key).intersects(query.key_expr):
+                query.reply(key, msgs.encode(message),
+                            encoding=zenoh.Encoding.APPLICATION_JSON.with_schema(schemas[key]))
+
+    def _reply(self, query: zenoh.Query, key: str, body: dict[str, Any]) -> None:
+        message = msgs.reply_message(self.cell, self.seq.next(key), **body)
+        query.reply(key, msgs.encode(message), encoding=zenoh.Encoding.APPLICATION_JSON.with_schema(msgs.REPLY))
+
+    def _status(self) -> dict[str, Any]:
+        r = self.runner
+        with self._lock:
+            summary = self._last.get(keys.summary(self.cell))
+        m = r.machine
+        return {"state": r.state, "trial": r.trial, "attempt": m.attempt_number if m else None,
+                "gripper": r.gripper_name, "policy": r.policy_name, "objects_left": r.objects_left,
+                "pending": _pending(r), "summary": summary}
+
+
+def _pending(runner: "Runner") -> dict[str, Any]:
+    """Requests the runner holds but has not applied yet; read across threads, informational."""
+    m = runner.machine
+    out: dict[str, Any] = {}
+    if m is not None and m.pause_requested:
+        out["pause"] = True
+    if runner.stopping or (m is not None and m.end_requested):
+        out["stop"] = (m.end_requested if m is not None and m.end_requested else "stopped")
+    if runner._pending_gripper is not None:
+        out["gripper"] = runner._pending_gripper
+    if runner._pending_policy is not None:
+        out["policy"] = runner._pending_policy.policy.type
+    return out
+
+
+def _version(dist: str) -> str:
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return "unknown"
