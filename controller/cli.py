@@ -49,6 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
     diagram = sub.add_parser("diagram", help="draw the pick-cycle state machine")
     diagram.add_argument("--out", required=True, metavar="FILE", help=".svg/.png (Graphviz), .dot or .mmd")
     _bus_client_parsers(sub)
+    from controller import cli_collect
+
+    cli_collect.add_parsers(sub)
     return p
 
 
@@ -82,6 +85,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         return 0
     if args.verb == "run":
         return _run(args)
+    if args.verb in ("collect", "dataset"):
+        from controller import cli_collect
+
+        return cli_collect.dispatch(args)
     if args.verb in ("watch", "send"):
         return _bus_client(args)
     raise AssertionError(args.verb)

@@ -12,6 +12,7 @@
     └── RunFailure                 exit 1: something broke while running
         ├── AdapterError           an adapter call raised; the cycle routes it to `fault`
         │   └── AdapterTimeout     an adapter call overran its state's time bound
+        ├── DatasetWriteError      writing a dataset failed (disk full, directory gone); what was written is kept
         └── BusError               the Zenoh session could not be opened or used
 
 Messages say what to do next where that is known, and never need a traceback to be understood.
@@ -59,6 +60,10 @@ class AdapterError(RunFailure):
 
 
 class AdapterTimeout(AdapterError):
+    pass
+
+
+class DatasetWriteError(RunFailure):
     pass
 
 

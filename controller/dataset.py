@@ -1,0 +1,384 @@
+"""The dataset format graspcell.dataset/1: `info.json` plus append-only Parquet shards.
+
+    DIR/info.json                    what the dataset is (format, name, gripper, objects, counts, seeds, config)
+    DIR/shards/part-00000.parquet    attempts, one row each (columns: SCHEMA)
+    DIR/journal.jsonl                attempts not yet in a shard (present only while collecting or after a crash)
+
+Readable without graspcell: `pyarrow.parquet.read_table("DIR/shards")` or `pandas.read_parquet("DIR/shards")`
+(files whose names start with `.` are temporary and ignored by both). Crops are PNG bytes of RGB images;
+`cv2.imdecode` returns them as BGR.
+
+Crash safety: every finished attempt is appended to the journal and fsynced before the next one
+begins, so a SIGKILL loses at most the attempt in flight. Every `shard_rows` attempts (or `shard_age_s`
+seconds) the journal becomes a shard: written to a temporary file, fsynced, renamed into place, then
+`info.json` is replaced the same way and the journal dropped. Opening a dataset for writing (`--resume`)
+first moves whatever the journal holds into a shard, skipping attempts a shard already has.
+"""
+
+from __future__ import annotations
+
+import base64
+import errno
+import json
+import os
+import re
+import time
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Iterator
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from controller.errors import DatasetError, DatasetWriteError
+
+FORMAT = "graspcell.dataset/1"
+INFO = "info.json"
+SHARDS = "shards"
+JOURNAL = "journal.jsonl"
+SHARD_NAME = re.compile(r"^part-(\d{5})\.parquet$")
+
+SCHEMA = pa.schema([
+    ("attempt", pa.int64()),      # unique in the dataset, assigned by the writer from 0
+    ("trial", pa.int64()),
+    ("u", pa.float64()),          # grasp centre, pixels of the full frame
+    ("v", pa.float64()),
+    ("angle", pa.float64()),      # closing direction in [0, pi), from +u towards +v
+    ("label", pa.bool_()),        # outcome == "success"
+    ("outcome", pa.string()),
+    ("gripper", pa.string()),
+    ("objects", pa.string()),
+    ("scene_seed", pa.int64()),
+    ("crop_png", pa.binary()),    # crop centred on the grasp, RGB PNG
+    ("crop_px", pa.int32()),      # side of that crop
+    ("t_c_s", pa.float64()),
+    ("t_e_s", pa.float64()),
+    ("policy", pa.string()),
+    ("truth", pa.string()),       # simulator ground truth as JSON text ("null" on a real cell)
+])
+COLUMNS = tuple(SCHEMA.names)
+INFO_KEYS = ("format", "name", "gripper", "objects", "counts", "seeds", "crop_px", "image", "config",
+             "code_version", "created")
+
+
+# ---------------------------------------------------------------- reading
+
+
+def read_info(root: str | Path) -> dict[str, Any]:
+    """The dataset's info.json, checked for its format version and required keys."""
+    path = Path(root) / INFO
+    if not Path(root).is_dir():
+        raise DatasetError(f"{root}: no such dataset directory; run `graspcell collect --out {root}` first")
+    try:
+        info = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: missing; {root} is not a graspcell dataset") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DatasetError(f"{path}: not readable JSON: {exc}") from None
+    if not isinstance(info, dict):
+        raise DatasetError(f"{path}: must hold a JSON object")
+    fmt = info.get("format")
+    if fmt != FORMAT:
+        raise DatasetError(f"{path}: format {fmt!r} is not one this graspcell reads (it reads {FORMAT!r})")
+    missing = [k for k in INFO_KEYS if k not in info]
+    if missing:
+        raise DatasetError(f"{path}: missing keys: {', '.join(missing)}")
+    counts = info["counts"]
+    if not isinstance(counts, dict) or any(not isinstance(counts.get(k), int) or counts[k] < 0
+                                           for k in ("attempts", "successes", "shards")):
+        raise DatasetError(f"{path}: counts must hold non-negative integers attempts, successes, shards")
+    return info
+
+
+def shard_paths(root: str | Path) -> list[Path]:
+    """The committed shards in order; DatasetError on a name that is not part-NNNNN.parquet."""
+    folder = Path(root) / SHARDS
+    if not folder.is_dir():
+        return []
+    paths = []
+    for p in folder.iterdir():
+        if p.name.startswith("."):
+            continue  # a temporary file of an interrupted write
+        if not SHARD_NAME.match(p.name):
+            raise DatasetError(f"{p}: not a shard name (expected part-NNNNN.parquet)")
+        paths.append(p)
+    return sorted(paths)
+
+
+def iter_batches(root: str | Path, columns: list[str] | None = None, batch_rows: int = 256) -> Iterator[pa.RecordBatch]:
+    """Record batches of every shard in order, one shard open at a time (never all loaded at once)."""
+    for path in shard_paths(root):
+        yield from pq.ParquetFile(path).iter_batches(batch_size=batch_rows, columns=columns)
+
+
+def iter_rows(root: str | Path, columns: list[str] | None = None) -> Iterator[dict[str, Any]]:
+    for batch in iter_batches(root, columns):
+        yield from batch.to_pylist()
+
+
+def read_journal(root: str | Path) -> list[dict[str, Any]]:
+    """Rows in the journal; a torn last line (a crash while writing it) is left out."""
+    path = Path(root) / JOURNAL
+    rows = []
+    try:
+        text = path.read_bytes()
+    except FileNotFoundError:
+        return rows
+    for line in text.split(b"\n"):
+        if not line.strip():
+            continue
+        try:
+            rows.append(_row_from_json(json.loads(line)))
+        except (ValueError, KeyError, TypeError):
+            break  # only the last line can be torn: nothing after it was ever acknowledged
+    return rows
+
+
+def _row_to_json(row: dict[str, Any]) -> str:
+    out = dict(row)
+    out["crop_png"] = base64.b64encode(row["crop_png"]).decode("ascii")
+    return json.dumps(out, separators=(",", ":"))
+
+
+def _row_from_json(obj: dict[str, Any]) -> dict[str, Any]:
+    row = {k: obj[k] for k in COLUMNS}
+    row["crop_png"] = base64.b64decode(obj["crop_png"])
+    return row
+
+
+# ---------------------------------------------------------------- writing
+
+
+@dataclass
+class _Counts:
+    attempts: int = 0
+    successes: int = 0
+    shards: int = 0
+    next_attempt: int = 0
+
+
+class DatasetWriter:
+    """Appends attempts to a dataset; create a new one or continue one (`resume=True`).
+
+        with DatasetWriter(out, name=..., gripper=..., objects=..., config=cfg.to_dict()) as w:
+            w.append(row)   # row: the SCHEMA columns except `attempt`; returns the attempt id
+    """
+
+    def __init__(self, root: str | Path, *, name: str, gripper: str, objects: str, config: dict[str, Any],
+                 code_version: str = "", resume: bool = False, shard_rows: int = 100, shard_age_s: float = 30.0):
+        self.root = Path(root)
+        self.name, self.gripper, self.objects = name, gripper, objects
+        self.config, self.code_version, self.resume = config, code_version, resume
+        self.shard_rows, self.shard_age_s = shard_rows, shard_age_s
+        self.counts = _Counts()
+        self.info: dict[str, Any] = {}
+        self._pending: list[dict[str, Any]] = []   # journalled, not yet in a shard
+        self._pending_since = 0.0
+        self._journal = None
+        self._broken: str | None = None
+
+    # ------------------------------------------------------------ lifecycle
+    def open(self) -> "DatasetWriter":
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+            (self.root / SHARDS).mkdir(exist_ok=True)
+        except OSError as exc:
+            raise DatasetError(f"--out {self.root}: cannot create the dataset directory: {exc.strerror}") from None
+        if not os.access(self.root, os.W_OK) or not os.access(self.root / SHARDS, os.W_OK):
+            raise DatasetError(f"--out {self.root}: the directory is not writable")
+        exists = (self.root / INFO).exists()
+        if exists and not self.resume:
+            raise DatasetError(f"--out {self.root}: already holds a dataset; pass --resume to continue it, "
+                               "or choose another directory")
+        if exists:
+            self._load_existing()
+        else:
+            if shard_paths(self.root) or (self.root / JOURNAL).exists():
+                raise DatasetError(f"--out {self.root}: holds shards but no info.json; not a dataset to continue")
+            self.info = {
+                "format": FORMAT, "name": self.name, "gripper": self.gripper, "objects": self.objects,
+                "counts": {}, "seeds": [], "crop_px": None, "image": None, "config": self.config,
+                "code_version": self.code_version, "created": _now(), "sessions": [],
+            }
+            self._write_info()
+        self._guard(lambda: self._open_journal())
+        return self
+
+    def close(self) -> None:
+        """Flush what the journal holds into a shard and close; safe to call twice."""
+        try:
+            if self._broken is None:
+                self.flush()
+        finally:
+            if self._journal is not None:
+                self._journal.close()
+                self._journal = None
+
+    def __enter__(self) -> "DatasetWriter":
+        return self.open()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    # ------------------------------------------------------------ what a session adds
+    @property
+    def attempts(self) -> int:
+        """Attempts in the dataset, journalled ones included."""
+        return self.counts.attempts + len(self._pending)
+
+    @property
+    def successes(self) -> int:
+        return self.counts.successes + sum(1 for r in self._pending if r["label"])
+
+    def start_session(self, **facts: Any) -> int:
+        """Record a new writing session (0 for a new dataset, +1 with each --resume); returns its index."""
+        index = len(self.info.setdefault("sessions", []))
+        self.info["sessions"].append({"session": index, "started": _now(), "code_version": self.code_version, **facts})
+        self.info["config"] = self.config
+        self._guard(self._write_info)
+        return index
+
+    def add_seed(self, **entry: Any) -> None:
+        """Record a seed a cell of this dataset ran with (written with the next shard or at close)."""
+        self.info["seeds"].append(entry)
+
+    def note_frame(self, width: int, height: int, crop_px: int) -> None:
+        if self.info.get("image") is None:
+            self.info["image"] = {"width": int(width), "height": int(height)}
+        if self.info.get("crop_px") is None:
+            self.info["crop_px"] = int(crop_px)
+
+    def append(self, row: dict[str, Any]) -> int:
+        return self.append_many([row])[0]
+
+    def append_many(self, rows: list[dict[str, Any]]) -> list[int]:
+        """Journal rows durably (one fsync for all); returns their attempt ids."""
+        if self._broken is not None:
+            raise DatasetWriteError(self._broken)
+        full = [dict(row, attempt=self.counts.next_attempt + i) for i, row in enumerate(rows)]
+        for row in full:
+            _check_row(row)
+        if not full:
+            return []
+        lines = [_row_to_json(row) + "\n" for row in full]
+
+        def write() -> None:
+            self._journal.write("".join(lines).encode("utf-8"))
+            self._journal.flush()
+            os.fsync(self._journal.fileno())
+
+        self._guard(write)
+        if not self._pending:
+            self._pending_since = time.monotonic()
+        self._pending.extend(full)
+        self.counts.next_attempt += len(full)
+        if len(self._pending) >= self.shard_rows or time.monotonic() - self._pending_since >= self.shard_age_s:
+            self.flush()
+        return [row["attempt"] for row in full]
+
+    def flush(self) -> None:
+        """Move the journalled rows into a new shard and bring info.json up to date."""
+        if self._broken is not None:
+            raise DatasetWriteError(self._broken)
+        if self._pending:
+            rows, self._pending = self._pending, []
+            self._guard(lambda: self._commit_shard(rows))
+        else:
+            self._guard(self._write_info)
+
+    # ------------------------------------------------------------ internals
+    def _load_existing(self) -> None:
+        info = read_info(self.root)
+        for key, mine in (("gripper", self.gripper), ("objects", self.objects)):
+            if info[key] != mine:
+                raise DatasetError(f"--resume {self.root}: the dataset's {key} is {info[key]!r}, this collection's "
+                                   f"is {mine!r}; collect into another directory")
+        self.info = info
+        self.info.setdefault("sessions", [])
+        seen: set[int] = set()
+        for path in shard_paths(self.root):
+            table = _read_shard(path, ["attempt", "label"])
+            seen.update(table.column("attempt").to_pylist())
+            self.counts.attempts += table.num_rows
+            self.counts.successes += sum(table.column("label").to_pylist())
+            self.counts.shards += 1
+        self.counts.next_attempt = max(seen) + 1 if seen else 0
+        # a crash after a shard's rename but before the journal was dropped leaves rows in both
+        left = [r for r in read_journal(self.root) if r["attempt"] not in seen]
+        if left:
+            self.counts.next_attempt = max(self.counts.next_attempt, max(r["attempt"] for r in left) + 1)
+            self._guard(lambda: self._commit_shard(left))
+        else:
+            self._guard(self._write_info)
+        (self.root / JOURNAL).unlink(missing_ok=True)
+
+    def _open_journal(self) -> None:
+        self._journal = open(self.root / JOURNAL, "ab")
+
+    def _commit_shard(self, rows: list[dict[str, Any]]) -> None:
+        index = self.counts.shards
+        final = self.root / SHARDS / f"part-{index:05d}.parquet"
+        tmp = final.with_name(f".{final.name}.tmp")
+        table = pa.Table.from_pylist(rows, schema=SCHEMA)
+        pq.write_table(table, tmp)
+        _fsync_path(tmp)
+        os.replace(tmp, final)
+        _fsync_path(final.parent)
+        self.counts.shards += 1
+        self.counts.attempts += len(rows)
+        self.counts.successes += sum(1 for r in rows if r["label"])
+        self._write_info()
+        # the rows are in a shard now; the journal only holds them again (restart it empty)
+        if self._journal is not None:
+            self._journal.close()
+            self._journal = open(self.root / JOURNAL, "wb")
+            _fsync_path(self.root)
+
+    def _write_info(self) -> None:
+        c = self.counts
+        self.info["counts"] = {"attempts": c.attempts, "successes": c.successes, "shards": c.shards}
+        target = self.root / INFO
+        tmp = target.with_name(f".{INFO}.tmp")
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump(self.info, fh, indent=2)
+            fh.write("\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+        _fsync_path(self.root)
+
+    def _guard(self, fn) -> Any:
+        """Run a write; an OSError becomes a one-line DatasetWriteError and stops further writes."""
+        try:
+            return fn()
+        except OSError as exc:
+            reason = "the disk is full" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
+            self._broken = (f"{self.root}: cannot write the dataset: {reason}; what was written before is kept "
+                            f"(fix it, then `graspcell collect --resume --out {self.root}`)")
+            raise DatasetWriteError(self._broken) from None
+
+
+def _check_row(row: dict[str, Any]) -> None:
+    missing = [k for k in COLUMNS if k not in row]
+    if missing:
+        raise ValueError(f"dataset row lacks {', '.join(missing)}")
+
+
+def _read_shard(path: Path, columns: list[str]) -> pa.Table:
+    try:
+        return pq.read_table(path, columns=columns)
+    except (pa.ArrowException, OSError) as exc:
+        raise DatasetError(f"{path}: not a readable Parquet shard: {exc}") from None
+
+
+def _fsync_path(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="seconds")

@@ -1,0 +1,350 @@
+"""Fleet collection: K cell processes publish their attempts over Zenoh to one recorder that writes the dataset.
+
+    graspcell collect --preset 2Finger-RigidSoft-5K --out data/rs --workers 2
+
+Keys (documented in docs/collect.md):
+    graspcell/<cell>/dataset/attempt   one finished attempt with its crop   graspcell.dataset-attempt/1
+    graspcell/<cell>/dataset/control   the recorder's `stop`                graspcell.dataset-control/1
+
+The recorder listens on `[collect] listen` (port 0: a free port, told to its local workers); workers on
+other hosts reach it with `[collect] connect`, directly or through a Zenoh router. Each worker process
+has a run id, and numbers its messages (`seq`); the recorder keeps the first message of each
+(run, seq), so nothing is written twice, and assigns the dataset's attempt ids itself. A local worker
+that dies is reported and restarted with a new seed (rank, restart) and loses only its attempt in flight.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import multiprocessing
+import queue
+import socket
+import threading
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+import structlog
+import zenoh
+
+from controller.config import Config, build_config
+from controller.dataset import COLUMNS
+from controller.errors import BadInput, BusError, RunFailure
+from controller.jobs.collect import (CollectProgress, IdleGuard, cell_config, derive_seed, open_writer, run_cell,
+                                     _counts)
+from controller.listeners.recorder import DatasetRecorder
+
+log = structlog.get_logger("graspcell.collect")
+
+ATTEMPT_SCHEMA = "graspcell.dataset-attempt/1"
+CONTROL_SCHEMA = "graspcell.dataset-control/1"
+ROW_FIELDS = tuple(c for c in COLUMNS if c != "attempt")
+MATCH_WAIT_S = 30.0      # how long a worker waits for the recorder before giving up
+STOP_GRACE_S = 60.0      # how long the recorder waits for its workers to finish their attempt
+
+
+def attempt_key(cell: str) -> str:
+    return f"graspcell/{cell}/dataset/attempt"
+
+
+def control_key(cell: str) -> str:
+    return f"graspcell/{cell}/dataset/control"
+
+
+def zenoh_config(listen: list[str], connect: list[str]) -> zenoh.Config:
+    conf = zenoh.Config()
+    for key, value in (("mode", "peer"), ("listen/endpoints", listen), ("connect/endpoints", connect),
+                       ("scouting/multicast/enabled", False), ("scouting/gossip/enabled", False)):
+        try:
+            conf.insert_json5(key, json.dumps(value))
+        except zenoh.ZError as exc:
+            raise BadInput(f"collect.{key.split('/')[0]}: zenoh refused {value!r}: {str(exc).splitlines()[0]}") from None
+    return conf
+
+
+def open_session(listen: list[str], connect: list[str]) -> zenoh.Session:
+    try:
+        return zenoh.open(zenoh_config(listen, connect))
+    except zenoh.ZError as exc:
+        raise BusError(f"collect: cannot open a zenoh session (listen {listen}, connect {connect}): "
+                       f"{str(exc).splitlines()[0]}") from None
+
+
+def concrete(endpoint: str) -> str:
+    """`tcp/HOST:0` with a free port in place of 0 (local workers must be told a real port)."""
+    proto, _, rest = endpoint.partition("/")
+    host, _, port = rest.rpartition(":")
+    if proto != "tcp" or port != "0":
+        return endpoint
+    with socket.socket(socket.AF_INET6 if ":" in host.strip("[]") else socket.AF_INET) as s:
+        s.bind((host.strip("[]"), 0))
+        return f"{proto}/{host}:{s.getsockname()[1]}"
+
+
+# ---------------------------------------------------------------- messages
+
+
+def encode_attempt(*, cell: str, seq: int, dataset: str, worker: dict[str, Any], row: dict[str, Any],
+                   frame: tuple[int, int]) -> bytes:
+    body = dict(row, crop_png=base64.b64encode(row["crop_png"]).decode("ascii"))
+    return json.dumps({"schema": ATTEMPT_SCHEMA, "cell": cell, "seq": seq, "t": time.time(), "dataset": dataset,
+                       "worker": worker, "frame": {"width": frame[0], "height": frame[1]}, "row": body},
+                      separators=(",", ":")).encode("utf-8")
+
+
+def decode_attempt(payload: bytes) -> dict[str, Any]:
+    """The message with `row` ready for the writer; ValueError when it is not a dataset attempt."""
+    msg = json.loads(payload)
+    if not isinstance(msg, dict) or msg.get("schema") != ATTEMPT_SCHEMA:
+        raise ValueError(f"schema {msg.get('schema') if isinstance(msg, dict) else None!r}, expected {ATTEMPT_SCHEMA}")
+    row = msg["row"]
+    missing = [k for k in ROW_FIELDS if k not in row]
+    if missing:
+        raise ValueError(f"row lacks {', '.join(missing)}")
+    msg["row"] = {k: row[k] for k in ROW_FIELDS}
+    msg["row"]["crop_png"] = base64.b64decode(row["crop_png"])
+    return msg
+
+
+# ---------------------------------------------------------------- the worker
+
+
+def worker_process(raw: dict[str, Any], rank: int, restart: int, session: int, connect: list[str], dataset: str) -> None:
+    """Entry point of a local worker process (spawned: nothing is inherited but these arguments)."""
+    import sys
+
+    from controller import logs
+
+    logs.configure("json", "warning")
+    cfg = build_config(raw, f"<collect worker {rank}>")
+    try:
+        run_worker(cfg, rank=rank, restart=restart, session=session, connect=connect, dataset=dataset)
+    except Exception as exc:  # noqa: BLE001 - the recorder sees the exit code; the cause goes to stderr
+        print(f"collect worker {rank}: {type(exc).__name__}: {exc}", file=sys.stderr)
+        sys.exit(1)
+
+
+def run_worker(cfg: Config, *, rank: int, restart: int = 0, session: int = 0, connect: list[str],
+               dataset: str, install_signals: bool = True) -> None:
+    """One cell publishing its attempts until the recorder says stop (or SIGINT/SIGTERM)."""
+    seed = derive_seed(cfg.cell.seed, session, rank, restart)
+    cell = f"{cfg.cell.id}-w{rank}"
+    wcfg = cell_config(cfg, seed=seed, cell_id=cell)
+    worker = {"rank": rank, "restart": restart, "session": session, "seed": seed, "run": uuid.uuid4().hex}
+    runner_box: dict[str, Any] = {"runner": None, "stop": threading.Event()}
+
+    def on_control(sample: zenoh.Sample) -> None:
+        try:
+            msg = json.loads(sample.payload.to_bytes())
+        except ValueError:
+            return
+        if msg.get("schema") == CONTROL_SCHEMA and msg.get("dataset") == dataset and msg.get("command") == "stop":
+            runner_box["stop"].set()
+            if runner_box["runner"] is not None:
+                runner_box["runner"].request("stop")
+
+    with open_session([], connect) as zs:
+        pub = zs.declare_publisher(attempt_key(cell), congestion_control=zenoh.CongestionControl.BLOCK,
+                                   reliability=zenoh.Reliability.RELIABLE)
+        sub = zs.declare_subscriber("graspcell/*/dataset/control", on_control)
+        try:
+            deadline = time.monotonic() + MATCH_WAIT_S
+            # declarations propagate asynchronously: a put before the recorder matched would be lost
+            while not pub.matching_status.matching:
+                if time.monotonic() > deadline:
+                    raise BusError(f"collect worker {rank}: no recorder subscribed within {MATCH_WAIT_S:g} s "
+                                   f"(connect {connect})")
+                time.sleep(0.01)
+            seq = {"n": 0}
+
+            def sink(row: dict[str, Any], observation) -> bool:
+                seq["n"] += 1
+                pub.put(encode_attempt(cell=cell, seq=seq["n"], dataset=dataset, worker=worker, row=row,
+                                       frame=(observation.width, observation.height)))
+                return not runner_box["stop"].is_set()
+
+            def on_runner(runner) -> None:
+                runner_box["runner"] = runner
+                if runner_box["stop"].is_set():
+                    runner.request("stop")
+
+            recorder = DatasetRecorder(sink, cfg.collect.crop_px)
+            run_cell(wcfg, [recorder, IdleGuard(cfg.collect.idle_trials)], install_signals, on_runner=on_runner)
+        finally:
+            sub.undeclare()
+            pub.undeclare()
+
+
+# ---------------------------------------------------------------- the recorder
+
+
+class _Worker:
+    def __init__(self, rank: int):
+        self.rank = rank
+        self.restarts = 0
+        self.process: multiprocessing.Process | None = None
+
+
+def collect_fleet(cfg: Config, out: str | Path, *, resume: bool = False, name: str | None = None,
+                  install_signals: bool = True, show_progress: bool = True) -> dict[str, Any]:
+    """Start `[collect] workers` local workers, write what every worker on the bus sends, stop them at the count."""
+    c = cfg.collect
+    target = c.attempts
+    writer = open_writer(cfg, out, resume=resume, name=name)
+    dataset = writer.info["name"]
+    listen = [concrete(e) for e in c.listen]
+    inbox: queue.Queue = queue.Queue(maxsize=256)
+    closing = threading.Event()
+
+    def on_attempt(sample: zenoh.Sample) -> None:
+        item = sample.payload.to_bytes()
+        while not closing.is_set():   # a full inbox blocks zenoh, and BLOCK congestion blocks the publishers
+            try:
+                inbox.put(item, timeout=0.2)
+                return
+            except queue.Full:
+                continue
+
+    ctx = multiprocessing.get_context("spawn")
+    workers = [_Worker(rank) for rank in range(c.workers)]
+    seen: set[tuple[str, int]] = set()
+    runs: set[str] = set()
+    stats = {"surplus": 0, "rejected": 0, "restarts": 0}
+    stop_requested = threading.Event()
+    try:
+        session = writer.start_session(workers=c.workers, target=target, listen=listen, overrides=list(cfg.overrides))
+        log.info("collect fleet", out=str(out), name=dataset, have=writer.attempts, target=target,
+                 workers=c.workers, listen=listen, session=session, resolved=cfg.to_dict())
+        raw = cfg.to_dict()
+
+        def start(w: _Worker) -> None:
+            w.process = ctx.Process(target=worker_process, name=f"collect-worker-{w.rank}", daemon=False,
+                                    args=(raw, w.rank, w.restarts, session, listen + list(c.connect), dataset))
+            w.process.start()
+
+        restore = _stop_on_signals(stop_requested) if install_signals else None
+        with open_session(listen, list(c.connect)) as zs, \
+                CollectProgress(target, writer.attempts, writer.successes, show_progress) as progress:
+            sub = zs.declare_subscriber("graspcell/*/dataset/attempt", on_attempt)
+            control = zs.declare_publisher(control_key(cfg.cell.id), congestion_control=zenoh.CongestionControl.BLOCK,
+                                           reliability=zenoh.Reliability.RELIABLE)
+            try:
+                if writer.attempts < target:
+                    for w in workers:
+                        start(w)
+
+                def take(batch: list[bytes]) -> None:
+                    rows = []
+                    for payload in batch:
+                        try:
+                            msg = decode_attempt(payload)
+                        except (ValueError, KeyError, TypeError) as exc:
+                            stats["rejected"] += 1
+                            log.warning("message ignored", error=str(exc))
+                            continue
+                        run = msg["worker"].get("run", "")
+                        if msg.get("dataset") != dataset or (run, msg["seq"]) in seen:
+                            continue
+                        seen.add((run, msg["seq"]))
+                        if run not in runs:
+                            runs.add(run)
+                            writer.add_seed(session=msg["worker"].get("session"), worker=msg["worker"].get("rank"),
+                                            restart=msg["worker"].get("restart"), seed=msg["worker"].get("seed"),
+                                            cell=msg["cell"])
+                        writer.note_frame(msg["frame"]["width"], msg["frame"]["height"], msg["row"]["crop_px"])
+                        rows.append(msg["row"])
+                    room = max(0, target - writer.attempts)
+                    stats["surplus"] += max(0, len(rows) - room)
+                    rows = rows[:room]
+                    if rows:
+                        writer.append_many(rows)
+                        for r in rows:
+                            progress.advance(r["label"])
+
+                while writer.attempts < target and not stop_requested.is_set():
+                    batch = _drain(inbox, timeout_s=0.5)
+                    if batch:
+                        take(batch)
+                    _supervise(workers, start, c.max_restarts, stats)
+                # stop: the workers finish their attempt in flight; keep what they send up to the count
+                control.put(json.dumps({"schema": CONTROL_SCHEMA, "cell": cfg.cell.id, "seq": 1, "t": time.time(),
+                                        "dataset": dataset, "command": "stop"}).encode("utf-8"))
+                deadline = time.monotonic() + STOP_GRACE_S
+                while any(w.process is not None and w.process.is_alive() for w in workers):
+                    if time.monotonic() > deadline:
+                        for w in workers:
+                            if w.process is not None and w.process.is_alive():
+                                log.warning("worker did not stop; terminating", rank=w.rank)
+                                w.process.terminate()
+                        break
+                    batch = _drain(inbox, timeout_s=0.2)
+                    if batch:
+                        take(batch)
+                take(_drain(inbox, timeout_s=0.2))
+            finally:
+                closing.set()
+                sub.undeclare()
+                control.undeclare()
+                if restore:
+                    restore()
+    finally:
+        for w in workers:
+            if w.process is not None:
+                if w.process.is_alive():
+                    w.process.terminate()
+                w.process.join(timeout=10)
+        writer.close()
+    result = _counts(writer)
+    result.update(stats)
+    return result
+
+
+def _drain(inbox: queue.Queue, timeout_s: float, most: int = 256) -> list[bytes]:
+    """What the inbox holds (waiting up to `timeout_s` for the first), at most `most` messages."""
+    try:
+        batch = [inbox.get(timeout=timeout_s)]
+    except queue.Empty:
+        return []
+    while len(batch) < most:
+        try:
+            batch.append(inbox.get_nowait())
+        except queue.Empty:
+            break
+    return batch
+
+
+def _supervise(workers: list[_Worker], start, max_restarts: int, stats: dict[str, int]) -> None:
+    """Report a worker that exited and start it again (its attempt in flight is lost, nothing else)."""
+    for w in workers:
+        p = w.process
+        if p is None or p.is_alive():
+            continue
+        p.join()
+        code = p.exitcode
+        cause = f"signal {-code}" if code is not None and code < 0 else f"exit code {code}"
+        if w.restarts >= max_restarts:
+            raise RunFailure(f"collect worker {w.rank} died ({cause}) after {w.restarts} restarts; "
+                             "see its stderr above, or raise [collect] max_restarts")
+        w.restarts += 1
+        stats["restarts"] += 1
+        log.warning("worker died; restarting", rank=w.rank, cause=cause, restart=w.restarts)
+        start(w)
+
+
+def _stop_on_signals(event: threading.Event):
+    """SIGINT/SIGTERM: stop collecting; the workers finish their attempt in flight and the dataset is flushed."""
+    import signal
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, _frame):
+        if event.is_set():
+            raise KeyboardInterrupt
+        log.info("stop requested", signal=signal.Signals(signum).name)
+        event.set()
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    return lambda: [signal.signal(s, h) for s, h in old.items()]
