@@ -27,6 +27,8 @@ from adapters.config import StrictModel
 from adapters.gripper_config import PROFILES
 
 FAULT_STATES = ("observe", "approach", "close", "lift", "verify", "place", "reset")
+#: the contract's object sets and their sizes; the scripted world names their objects `<set>:object<k>`
+SCRIPTED_SETS = {"toys": 25, "ycb_l1": 8, "ycb_l2": 8}
 _DEFAULT_FAULT_STATE = {"timeout": "approach", "error": "close"}
 
 
@@ -179,6 +181,15 @@ class ScriptedWorld(World):
 
     def truth(self) -> dict:
         return {"scripted": self.outcome.value, "holding": self._holding}
+
+    def object_names(self, objects: str) -> list[str]:
+        names = []
+        for part in objects.split("+"):
+            name, _, one = part.partition(":")
+            if name not in SCRIPTED_SETS:
+                raise ValueError(f"'{part}': the scripted world knows the sets {', '.join(SCRIPTED_SETS)}")
+            names += [part] if one else [f"{name}:object{k}" for k in range(1, SCRIPTED_SETS[name] + 1)]
+        return names
 
     # --- used by the scripted gripper
     def grasped(self) -> bool:

@@ -1,0 +1,209 @@
+"""`graspcell eval`: the paper's benchmarks, each run through the ordinary cycle (Cell + Runner).
+
+    graspcell eval single --set policy.type=heuristic --set gripper.type=omni4 \
+        --objects ycb_l1+ycb_l2 --attempts-per-object 10 --seeds 0 --out runs/heuristic-omni4
+    graspcell eval clutter --objects ycb_l1+ycb_l2 --trials 5 --attempts 20 --seeds 0 100 --out runs/clutter
+
+`single`: each object of the sets alone in the bin (`[task] objects = "<set>:<name>"`,
+`num_objects = 1`, the names from `World.object_names`), `attempts` attempts each, every picked
+object put back (`place = "back"`) and no early end for failures in a row; per-object, per-level
+and per-seed success rates. `clutter`: `trials` clutter-removal trials of `attempts` attempts on
+`num_objects` objects; the trial ends when the bin is clear or the budget is spent (the paper's
+protocol) unless `cycle.consecutive_failures_limit` is set explicitly; success and declutter rates.
+
+Each seed is one repetition of the whole benchmark with `[cell] seed` set to it (clutter trial k
+uses the scene seed `seed + k - 1`). `results.json` is rewritten after every run, so an interrupted
+evaluation keeps what it finished.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Callable
+
+import structlog
+
+from controller.cell import Cell
+from controller.config import Config, build_config
+from controller.errors import BadInput, ConfigError
+from controller.jobs.eval_report import (clutter_table, group_runs, level_of, plot_rates, scheduled_block,
+                                         single_table)
+from controller.listeners.base import CycleListener
+from controller.listeners.log import LogListener
+from controller.metrics import totals, wilson
+from controller.results import prepare_out_dir, results_document, write_results
+from controller.runner import Runner
+
+log = structlog.get_logger("graspcell.eval")
+
+
+def eval_single(cfg: Config, *, out: str | Path, seeds: list[int] | None = None,
+                listeners: list[CycleListener] | None = None, print_table: Callable[[str], Any] = print) -> dict[str, Any]:
+    """Returns the results document (also written to `out`)."""
+    out_dir = prepare_out_dir(out)
+    seeds = check_seeds(seeds, cfg)
+    n = cfg.task.attempts
+    base = derive(cfg, {"task": {"num_objects": 1, "trials": 1, "place": "back"},
+                        "cycle": {"consecutive_failures_limit": n}})
+    names = object_names(base)
+    log.info("eval single", objects=cfg.task.objects, count=len(names), attempts_per_object=n, seeds=seeds,
+             resolved=base.to_dict())
+    protocol = {"kind": "single", "objects": cfg.task.objects, "object_names": names,
+                "attempts_per_object": n, "seeds": seeds}
+    runs: list[dict[str, Any]] = []
+    records: list[dict[str, Any]] = []
+    doc: dict[str, Any] = {}
+    for seed in seeds:
+        for name in names:
+            run_cfg = derive(base, {"task": {"objects": name}, "cell": {"seed": seed}})
+            runner = run_cell(run_cfg, listeners)
+            tagged = [{**r, "object": name, "level": level_of(name), "seed": seed} for r in runner.records]
+            end = runner.summaries[-1] if runner.summaries else {}
+            runs.append({"object": name, "level": level_of(name), "seed": seed, "scene_seed": end.get("scene_seed"),
+                         "attempted": len(tagged), "not_attempted": max(0, n - len(tagged)),
+                         "reason": end.get("reason")})
+            records += tagged
+            doc = _single_document(base, protocol, runs, records)
+            write_results(out_dir, doc, single_table(doc))
+    table = single_table(doc)  # as written after the last run
+    plot_rates(out_dir / "per_object.png",
+               [(name, b["level"], b["success_rate"], b["success_rate_ci95"]) for name, b in doc["per_object"].items()],
+               title=f"eval single: {cfg.policy.type} policy, {cfg.gripper.type} gripper")
+    print_table(table)
+    return doc
+
+
+def _single_document(base: Config, protocol: dict[str, Any], runs: list[dict[str, Any]],
+                     records: list[dict[str, Any]]) -> dict[str, Any]:
+    missing = sum(r["not_attempted"] for r in runs)
+    return results_document(
+        base.to_dict(), scheduled_block(records, missing), records, protocol=protocol,
+        per_level=group_runs(runs, records, "level"), per_object=group_runs(runs, records, "object"),
+        per_seed=group_runs(runs, records, "seed"), runs=runs,
+    )
+
+
+def eval_clutter(cfg: Config, *, out: str | Path, seeds: list[int] | None = None,
+                 listeners: list[CycleListener] | None = None, print_table: Callable[[str], Any] = print) -> dict[str, Any]:
+    """Returns the results document (also written to `out`)."""
+    out_dir = prepare_out_dir(out)
+    seeds = check_seeds(seeds, cfg)
+    changes: dict[str, Any] = {"task": {"place": "bin"}}
+    if not explicitly_set(cfg, "cycle.consecutive_failures_limit"):
+        changes["cycle"] = {"consecutive_failures_limit": cfg.task.attempts}
+    base = derive(cfg, changes)
+    t = base.task
+    log.info("eval clutter", objects=t.objects, num_objects=t.num_objects, trials=t.trials,
+             attempts=t.attempts, seeds=seeds, resolved=base.to_dict())
+    protocol = {"kind": "clutter", "objects": t.objects, "num_objects": t.num_objects, "trials": t.trials,
+                "attempts": t.attempts, "seeds": seeds}
+    trials: list[dict[str, Any]] = []
+    records: list[dict[str, Any]] = []
+    doc: dict[str, Any] = {}
+    for seed in seeds:
+        counts = TrialCounts()
+        runner = run_cell(derive(base, {"cell": {"seed": seed}}), [counts, *(listeners or [])])
+        records += [{**r, "seed": seed} for r in runner.records]
+        trials += [{**s, "seed": seed} for s in counts.trials]
+        doc = _clutter_document(base, protocol, trials, records)
+        write_results(out_dir, doc, clutter_table(doc))
+    table = clutter_table(doc)  # as written after the last run
+    plot_rates(out_dir / "per_trial.png",
+               [(f"s{tr['seed']} t{tr['trial']}", "success", tr["success_rate"], tr["success_rate_ci95"])
+                for tr in trials]
+               + [(f"s{tr['seed']} t{tr['trial']}", "declutter", tr["declutter_rate"], tr["declutter_rate_ci95"])
+                  for tr in trials],
+               title=f"eval clutter: {cfg.policy.type} policy, {cfg.gripper.type} gripper", ylabel="rate")
+    print_table(table)
+    return doc
+
+
+def _clutter_document(base: Config, protocol: dict[str, Any], trials: list[dict[str, Any]],
+                      records: list[dict[str, Any]]) -> dict[str, Any]:
+    placed = sum(tr["objects_placed"] for tr in trials)
+    removed = sum(tr["objects_removed"] for tr in trials)
+    t = totals(records, placed=placed, removed=removed)
+    t["declutter_rate_ci95"] = list(wilson(removed, placed))
+    t["trials"] = len(trials)
+    per_seed = {}
+    for seed in protocol["seeds"]:
+        mine = [tr for tr in trials if tr["seed"] == seed]
+        if mine:
+            p, r = sum(tr["objects_placed"] for tr in mine), sum(tr["objects_removed"] for tr in mine)
+            block = totals([rec for rec in records if rec["seed"] == seed], placed=p, removed=r)
+            block["declutter_rate_ci95"] = list(wilson(r, p))
+            per_seed[str(seed)] = block
+    return results_document(base.to_dict(), t, records, protocol=protocol, trials=trials, per_seed=per_seed)
+
+
+# ---------------------------------------------------------------- running and config
+
+
+class TrialCounts(CycleListener):
+    """Objects placed and removed in each trial (the runner keeps only the run's sums)."""
+
+    def __init__(self):
+        self.trials: list[dict[str, Any]] = []
+        self._start = (0, 0)
+
+    def on_trial_start(self, runner) -> None:
+        self._start = (runner.objects_placed, runner.objects_removed)
+
+    def on_summary(self, runner, summary) -> None:
+        if not summary["done"]:
+            return
+        placed = runner.objects_placed - self._start[0]
+        removed = runner.objects_removed - self._start[1]
+        self.trials.append({**summary, "objects_placed": placed, "objects_removed": removed,
+                            "declutter_rate": removed / placed if placed else 0.0,
+                            "declutter_rate_ci95": list(wilson(removed, placed))})
+
+
+def run_cell(cfg: Config, listeners: list[CycleListener] | None = None) -> Runner:
+    """One run of the ordinary cycle on a fresh cell; the runner keeps its records and summaries."""
+    with Cell(cfg) as cell:
+        runner = Runner(cfg, cell, [LogListener(), *(listeners or [])])
+        runner.run(trials=cfg.task.trials)
+    return runner
+
+
+def object_names(cfg: Config) -> list[str]:
+    """The one-object specs of `cfg.task.objects`, as the configured world names them."""
+    from controller import registry
+
+    world = registry.worlds.entry(cfg.world.type).factory_for(None)(cfg)  # no I/O: nothing to close
+    try:
+        names = world.object_names(cfg.task.objects)
+    except NotImplementedError:
+        raise ConfigError(f"world.type: '{cfg.world.type}' cannot put one named object in the bin, "
+                          f"which eval single needs; use a world that can (scripted, pybullet)") from None
+    except ValueError as exc:
+        raise ConfigError(f"task.objects: {exc}") from None
+    if not names:
+        raise ConfigError(f"task.objects: '{cfg.task.objects}' names no object")
+    return list(names)
+
+
+def derive(cfg: Config, changes: dict[str, dict[str, Any]]) -> Config:
+    """`cfg` with some keys changed, validated again like a file (the overrides stay recorded)."""
+    raw = cfg.to_dict()
+    for section, values in changes.items():
+        raw[section] = {**raw[section], **values}
+    derived = build_config(raw, cfg.source)
+    return derived.replace(overrides=cfg.overrides)
+
+
+def explicitly_set(cfg: Config, key: str) -> bool:
+    """Whether a `--set` override gave `key` (a file's value cannot be told from a default)."""
+    return any(text.partition("=")[0].strip() == key for text in cfg.overrides)
+
+
+def check_seeds(seeds: list[int] | None, cfg: Config) -> list[int]:
+    if not seeds:
+        return [cfg.cell.seed]
+    for s in seeds:
+        if not isinstance(s, int) or s < 0:
+            raise BadInput(f"--seeds {s}: seeds are integers >= 0")
+    if len(set(seeds)) != len(seeds):
+        raise BadInput(f"--seeds {' '.join(map(str, seeds))}: a seed is repeated; each seed is one repetition")
+    return list(seeds)
