@@ -48,7 +48,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     diagram = sub.add_parser("diagram", help="draw the pick-cycle state machine")
     diagram.add_argument("--out", required=True, metavar="FILE", help=".svg/.png (Graphviz), .dot or .mmd")
+    _bus_client_parsers(sub)
     _eval_parser(sub)
+    from controller import cli_collect
+
+    cli_collect.add_parsers(sub)
     return p
 
 
@@ -82,8 +86,14 @@ def _dispatch(args: argparse.Namespace) -> int:
         return 0
     if args.verb == "run":
         return _run(args)
+    if args.verb in ("collect", "dataset"):
+        from controller import cli_collect
+
+        return cli_collect.dispatch(args)
     if args.verb == "eval":
         return _eval(args)
+    if args.verb in ("watch", "send"):
+        return _bus_client(args)
     raise AssertionError(args.verb)
 
 
@@ -148,6 +158,110 @@ def _eval(args: argparse.Namespace) -> int:
     cfg = _load(args, shorthands)
     job = eval_single if args.kind == "single" else eval_clutter
     job(cfg, out=args.out, seeds=args.seeds)
+    return 0
+
+
+# watch / send: bus clients; they find the cells through the local hub port unless told otherwise
+def _bus_client_parsers(sub) -> None:
+    from controller.endpoints import DEFAULT_HUB
+
+    def bus_options(parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("--connect", action="append", metavar="ENDPOINT",
+                            help=f"a Zenoh endpoint to reach the cells through (repeatable; default: {DEFAULT_HUB}, "
+                                 "the port the first cell on this host listens on; a router elsewhere: tcp/HOST:7447)")
+        parser.add_argument("--mode", choices=["client", "peer"], default="client",
+                            help="zenoh mode of this tool (default: client, so the hub forwards every cell to it)")
+        parser.add_argument("--log-level", choices=["debug", "info", "warning", "error"], default="warning")
+
+    watch = sub.add_parser("watch", help="show the status streams of one or all cells")
+    watch.add_argument("--cell", metavar="ID", help="only this cell (default: every cell seen)")
+    watch.add_argument("--format", choices=["table", "json"], default="table",
+                       help="table: a live terminal table; json: one JSON object a line (default: table)")
+    watch.add_argument("--for", dest="duration", type=float, metavar="S", help="stop after S seconds (default: Ctrl-C)")
+    watch.add_argument("--count", type=int, metavar="N", help="stop after N messages")
+    bus_options(watch)
+
+    send = sub.add_parser("send", help="send a command to a cell and print its reply (exit 0 only if ok)",
+                          description="Commands: pause, resume, stop, reset, gripper name=rg6|omni2|omni4, "
+                                      "policy name=TYPE [model=PATH], status, info. ARGS are key=value words "
+                                      "or one JSON object, e.g. '{\"name\": \"omni2\"}'.")
+    send.add_argument("cell", metavar="CELL", help="the cell id ([cell] id)")
+    send.add_argument("command", metavar="COMMAND")
+    send.add_argument("args", nargs="*", metavar="ARGS")
+    send.add_argument("--timeout", type=float, default=5.0, metavar="S", help="wait at most S seconds (default: 5)")
+    bus_options(send)
+
+
+def _bus_client(args: argparse.Namespace) -> int:
+    import json
+
+    from controller import logs
+    from controller.endpoints import DEFAULT_HUB, check_endpoint
+    from controller.errors import BadInput
+
+    logs.configure("console", args.log_level)
+    connect = args.connect or [DEFAULT_HUB]
+    for endpoint in connect:
+        try:
+            check_endpoint(endpoint)
+        except ValueError as exc:
+            raise BadInput(f"--connect: {exc}") from None
+    if args.verb == "watch":
+        from controller.jobs.watch import watch
+
+        if args.count is not None and args.count < 1:
+            raise BadInput(f"--count {args.count}: must be at least 1")
+        watch(connect=connect, cell=args.cell, fmt=args.format, mode=args.mode,
+              duration_s=args.duration, count=args.count)
+        return 0
+    from controller.jobs.send import parse_args, send
+
+    if args.timeout <= 0:
+        raise BadInput(f"--timeout {args.timeout}: must be positive")
+    reply = send(args.cell, args.command, parse_args(args.args), connect=connect, mode=args.mode,
+                 timeout_s=args.timeout)
+    print(json.dumps(reply, indent=2))
+    return 0 if reply.get("ok", reply.get("schema") == "graspcell.info/1") else 1
+
+
+# train: the grasp network on one dataset or a mix (controller/jobs/train.py)
+def _train_parser(sub) -> None:
+    t = sub.add_parser("train", help="train the grasp network on one or a mix of datasets")
+    t.add_argument("--data", action="append", required=True, metavar="DIR[:FRACTION]",
+                   help="a dataset, optionally with the fraction of its attempts to use (0.5 or 50%%); repeatable")
+    t.add_argument("--out", required=True, metavar="MODEL", help="writes MODEL.safetensors, MODEL.json, MODEL.curves.png")
+    t.add_argument("--val-split", type=float, default=0.1, metavar="F", help="held-out validation fraction (default: 0.1)")
+    t.add_argument("--epochs", type=int, default=20, metavar="N", help="at most N epochs; early stop (default: 20)")
+    t.add_argument("--seed", type=int, default=0, metavar="S", help="initialisation, split and augmentation seed (default: 0)")
+    t.add_argument("--arch", choices=["fast", "paper"], default="fast",
+                   help="fast: the small half-scale network (default); paper: AlexNet conv1-5 + the paper's head")
+    t.add_argument("--batch-size", type=int, default=128, metavar="N", help="default: 128 (the paper's)")
+    t.add_argument("--lr", type=float, metavar="LR", help="a constant rate (default: the paper's 1e-4 + 9e-4 exp(-step/1000))")
+    t.add_argument("--patience", type=int, default=4, metavar="N", help="stop after N epochs without a lower val loss")
+    t.add_argument("--no-augment", action="store_true", help="no rotation/mirror augmentation")
+    t.add_argument("--alexnet", metavar="FILE", default="", help="torchvision AlexNet weights for --arch paper (frozen)")
+    t.add_argument("--threads", type=int, metavar="N", help="torch threads (default: all cores)")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar (one line per epoch only)")
+
+
+def _train(args: argparse.Namespace) -> int:
+    from controller import logs
+    from controller.errors import BadInput
+    from controller.jobs.train import train_job
+
+    logs.configure("auto", "warning")
+    if args.lr is not None and not args.lr > 0:
+        raise BadInput(f"--lr {args.lr}: must be positive")
+    if args.patience < 1:
+        raise BadInput(f"--patience {args.patience}: must be at least 1")
+    if args.seed < 0:
+        raise BadInput(f"--seed {args.seed}: must be >= 0")
+    if args.threads is not None and args.threads < 1:
+        raise BadInput(f"--threads {args.threads}: must be at least 1")
+    train_job(args.data, args.out, val_split=args.val_split, epochs=args.epochs, seed=args.seed,
+              architecture=args.arch, batch_size=args.batch_size, lr=args.lr, patience=args.patience,
+              augment=not args.no_augment, alexnet_weights=args.alexnet, threads=args.threads,
+              progress=not args.no_progress)
     return 0
 
 
