@@ -20,13 +20,9 @@ from typing import Any, Callable
 
 import numpy as np
 import structlog
-from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn, TimeRemainingColumn
-from rich.text import Text
 
 from controller.cell import Cell
 from controller.config import CONFIG_DIR, Config
-from controller.dataset import DatasetWriter
 from controller.errors import BadInput, RunFailure
 from controller.jobs.run import _stop_on_signals
 from controller.listeners.base import CycleListener
@@ -63,7 +59,9 @@ def cell_config(cfg: Config, *, seed: int, cell_id: str | None = None) -> Config
     return cfg.replace(cell=cell, policy=policy)
 
 
-def open_writer(cfg: Config, out: str | Path, *, resume: bool, name: str | None) -> DatasetWriter:
+def open_writer(cfg: Config, out: str | Path, *, resume: bool, name: str | None):
+    from controller.dataset import DatasetWriter  # pyarrow: only the process that writes needs it
+
     gripper = getattr(cfg.gripper, "config_id", cfg.gripper.type)
     return DatasetWriter(out, name=cfg.collect.name or name or Path(out).name, gripper=gripper,
                          objects=cfg.task.objects, config=cfg.to_dict(), code_version=code_version(),
@@ -136,7 +134,7 @@ class IdleGuard(CycleListener):
                              f"(last reason: {summary['reason']}); check the world and policy")
 
 
-def _counts(writer: DatasetWriter) -> dict[str, Any]:
+def _counts(writer) -> dict[str, Any]:
     return {"out": str(writer.root), "name": writer.info["name"], "attempts": writer.attempts,
             "successes": writer.successes, "shards": writer.counts.shards}
 
@@ -144,22 +142,18 @@ def _counts(writer: DatasetWriter) -> dict[str, Any]:
 # ---------------------------------------------------------------- progress
 
 
-class _RateColumn(ProgressColumn):
-    def render(self, task) -> Text:
-        elapsed = task.elapsed or 0.0
-        done = task.completed - task.fields.get("start", 0)
-        return Text(f"{done / elapsed:.1f} att/s" if elapsed > 0 else "- att/s")
-
-
 class CollectProgress:
     """A rich progress bar on stderr: attempts, successes, attempts/s, ETA (silent when off)."""
 
     def __init__(self, target: int, have: int, successes: int, enabled: bool = True):
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
         self.enabled = enabled
         self.successes = successes
         self._progress = Progress(
             TextColumn("collect"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[ok]} ok"),
-            _RateColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+            _rate_column(), TextColumn("ETA"), TimeRemainingColumn(),
             console=Console(stderr=True), disable=not enabled,
         )
         self._task = self._progress.add_task("collect", total=target, completed=have, ok=successes, start=have)
@@ -174,5 +168,19 @@ class CollectProgress:
 
     def __exit__(self, *exc: Any) -> None:
         self._progress.stop()
+
+
+def _rate_column():
+    """Attempts per second of this session (not counting what a resumed dataset already held)."""
+    from rich.progress import ProgressColumn
+    from rich.text import Text
+
+    class RateColumn(ProgressColumn):
+        def render(self, task) -> Text:
+            elapsed = task.elapsed or 0.0
+            done = task.completed - task.fields.get("start", 0)
+            return Text(f"{done / elapsed:.1f} att/s" if elapsed > 0 else "- att/s")
+
+    return RateColumn()
 
 
