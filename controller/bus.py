@@ -170,8 +170,11 @@ class BusSession:
         try:
             session = zenoh.open(plan.zenoh_config())
         except zenoh.ZError as exc:
-            where = f"listen {plan.listen}" if plan.listen else f"connect {plan.connect}"
-            raise BusError(f"bus: cannot open a zenoh session ({where}): {_first_line(exc)}") from None
+            if not plan.listen:   # a tool (watch, send) that found nobody to talk to
+                raise BusError(f"nothing answers at {', '.join(plan.connect)} ({_first_line(exc)}); is "
+                               "`graspcell run` running with [bus] enabled? --connect picks another endpoint") from None
+            raise BusError(f"bus: cannot open a zenoh session (listen {plan.listen}, connect {plan.connect}): "
+                           f"{_first_line(exc)}; check [bus] listen/connect") from None
         return cls(session, plan, name)
 
     # ------------------------------------------------------------ declarations

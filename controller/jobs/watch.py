@@ -52,7 +52,7 @@ def _newer(message: dict[str, Any], current: dict[str, Any] | None) -> bool:
 
 
 def watch(*, connect: list[str], cell: str | None = None, fmt: str = "table", mode: str = "client",
-          duration_s: float | None = None, count: int | None = None, out=None,
+          duration_s: float | None = None, count: int | None = None, out=None, width: int | None = None,
           on_ready: Callable[[], None] | None = None) -> int:
     """Runs until Ctrl-C, `duration_s` or `count` messages printed; returns how many it printed."""
     from controller.bus import BusSession, client_plan, keys
@@ -71,7 +71,7 @@ def watch(*, connect: list[str], cell: str | None = None, fmt: str = "table", mo
         if on_ready:
             on_ready()
         deadline = None if duration_s is None else time.monotonic() + duration_s
-        live = _Table(views, out) if fmt == "table" else None
+        live = _Table(views, out, width) if fmt == "table" else None
         try:
             if live:
                 live.start()
@@ -117,12 +117,12 @@ def _presence(sample) -> dict[str, Any]:
 class _Table:
     """The live terminal table (rich); redrawn at most every tick."""
 
-    def __init__(self, views: dict[str, CellView], out):
+    def __init__(self, views: dict[str, CellView], out, width: int | None = None):
         from rich.console import Console
         from rich.live import Live
 
         self.views = views
-        self._live = Live(self._render(), console=Console(file=out), refresh_per_second=4, transient=False)
+        self._live = Live(self._render(), console=Console(file=out, width=width), refresh_per_second=4, transient=False)
 
     def start(self) -> None:
         self._live.start()

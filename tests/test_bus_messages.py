@@ -1,0 +1,157 @@
+"""Payloads pinned per schema version (tests/golden/*.json), command parsing, endpoint checks.
+
+A golden file holds the message the builder makes from fixed inputs. The builder may add fields (a new
+field keeps the version: readers ignore unknown fields) but must keep every golden field with the same
+value: a renamed, removed or re-meant field needs a new schema version and a new golden file.
+Regenerate after a deliberate change: `python -m tests.test_bus_messages` (then review the diff).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from controller import messages as msgs
+from controller.commands import MAX_PAYLOAD_BYTES, parse_command
+from controller.endpoints import check_endpoint, is_loopback, split, with_port
+from controller.errors import CommandError
+
+GOLDEN = Path(__file__).parent / "golden"
+T = 1797220000.125
+
+RECORD = {
+    "attempt": 3, "trial": 1,
+    "grasp": {"u_px": 412.5, "v_px": 233.0, "angle_rad": 1.5708, "x_m": 0.1234, "y_m": -0.0567,
+              "z_m": 0.02, "yaw_rad": 1.5708, "score": 0.91, "rank": 0},
+    "success": True, "outcome": "success", "t_c_s": 0.012, "t_e_s": 9.5, "gripper": "omni4",
+    "policy": "fcn", "truth": {"lifted_object": "ycb_banana"}, "verdict": {"ok": True}, "fault": None,
+    "scene_seed": 7, "objects": "ycb_l1",
+}
+SUMMARY = {"trial": 1, "attempts": 3, "successes": 2, "failures": 1, "success_rate": 2 / 3,
+           "success_rate_ci95": [0.2077, 0.9385], "mean_t_c_s": 0.012, "mean_t_e_s": 9.5, "mpph": 251.6,
+           "objects_left": 8, "done": False, "reason": None}
+
+
+def built() -> dict[str, dict]:
+    return {
+        "state_1": msgs.state_message("cell0", 12, state="approach", prev="plan", event="planned", attempt=3,
+                                      gripper="omni4", policy="fcn", trial=1, objects_left=8,
+                                      pending={"gripper": "omni2"}, t=T),
+        "attempt_1": msgs.attempt_message("cell0", 3, RECORD, t=T),
+        "summary_1": msgs.summary_message("cell0", 4, SUMMARY, t=T),
+        "reply_1": msgs.reply_message("cell0", 1, ok=True, error=None, t=T, command="gripper",
+                                      applies="at the next observe", gripper="omni2", state="approach"),
+        "info_1": msgs.info_message("cell0", 1, config={"cell": {"id": "cell0", "seed": 0}},
+                                    versions={"graspcell": "0.1.0"}, keys={"cmd": "graspcell/cell0/cmd"}, t=T),
+    }
+
+
+@pytest.mark.parametrize("name", ["state_1", "attempt_1", "summary_1", "reply_1", "info_1"])
+def test_payload_keeps_every_golden_field(name):
+    golden = json.loads((GOLDEN / f"{name}.json").read_text())
+    message = json.loads(msgs.encode(built()[name]))   # through the wire format
+    assert golden["schema"].endswith("/" + name.split("_")[1])
+    changed = {k: (golden[k], message.get(k, "<missing>")) for k in golden if message.get(k, "<missing>") != golden[k]}
+    assert not changed, f"{name}: fields renamed, removed or re-meant need a new schema version: {changed}"
+    assert not msgs.missing_fields(message)
+
+
+def test_golden_files_hold_the_contract_fields():
+    contract = {
+        "state_1": "state prev event attempt gripper policy",
+        "attempt_1": "attempt trial grasp success outcome t_c_s t_e_s gripper policy truth",
+        "summary_1": "trial attempts successes failures success_rate mean_t_c_s mean_t_e_s mpph objects_left done reason",
+        "reply_1": "ok error",
+    }
+    for name, fields in contract.items():
+        golden = json.loads((GOLDEN / f"{name}.json").read_text())
+        assert set(fields.split()) | {"schema", "cell", "seq", "t"} <= set(golden), name
+    grasp = json.loads((GOLDEN / "attempt_1.json").read_text())["grasp"]
+    assert {"u_px", "v_px", "angle_rad", "x_m", "y_m", "score"} <= set(grasp)
+
+
+def test_sequencer_counts_per_key_from_one():
+    seq = msgs.Sequencer()
+    assert [seq.next("a"), seq.next("a"), seq.next("b"), seq.next("a")] == [1, 2, 1, 3]
+
+
+def test_non_finite_and_numpy_values_become_json():
+    import numpy as np
+
+    m = msgs.summary_message("c", 1, {"mpph": float("nan"), "n": np.int64(3), "v": np.array([1.5])}, t=T)
+    assert json.loads(msgs.encode(m)) | {} == {**m, "mpph": None, "n": 3, "v": [1.5]}
+    with pytest.raises(ValueError, match="schema"):
+        msgs.decode(b"[1]")
+
+
+@pytest.mark.parametrize("payload, kind, args", [
+    (b'{"command": "pause"}', "pause", {}),
+    (b'{"command": "status", "args": null}', "status", {}),
+    (b'{"command": "gripper", "args": {"name": "omni2"}}', "gripper", {"name": "omni2"}),
+    ('{"command": "policy", "args": {"name": "fcn", "model": "m.safetensors"}}', "policy",
+     {"name": "fcn", "model": "m.safetensors"}),
+    (b'{"command": "stop", "by": "operator"}', "stop", {}),   # unknown top-level fields are ignored
+])
+def test_well_formed_commands_parse(payload, kind, args):
+    request = parse_command(payload)
+    assert (request.kind, request.args) == (kind, args)
+
+
+@pytest.mark.parametrize("payload, says", [
+    (b"", "empty payload"),
+    (b"x" * (MAX_PAYLOAD_BYTES + 1), "too large"),
+    (b"\x80", "UTF-8"),
+    (b"{", "not JSON"),
+    (b'"pause"', "JSON object"),
+    (b'{"command": null}', "must be a string"),
+    (b'{"command": "launch"}', "unknown command 'launch'; known: pause"),
+    (b'{"command": "policy", "args": []}', "'args' must be a JSON object"),
+    (b'{"command": "policy", "args": {"model": "x"}}', "missing argument 'name'"),
+    (b'{"command": "policy", "args": {"name": "fcn", "model": 3}}', "'model' must be a string"),
+    (b'{"command": "reset", "args": {"hard": "yes"}}', "allowed: none"),
+])
+def test_malformed_commands_are_one_line_errors(payload, says):
+    with pytest.raises(CommandError, match=None) as info:
+        parse_command(payload)
+    assert says in str(info.value) and "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("text", ["tcp/127.0.0.1:7447", "tcp/[::1]:0", "udp/10.0.0.5:7447", "tcp/router.lan:7447",
+                                  "tls/host:443#iface=eth0"])
+def test_good_endpoints(text):
+    assert check_endpoint(text) == text
+
+
+@pytest.mark.parametrize("text, says", [
+    ("127.0.0.1:7447", "expected PROTOCOL/HOST:PORT"),
+    ("tcp/127.0.0.1", "expected PROTOCOL/HOST:PORT"),
+    ("serial/ttyUSB0:1", "unknown protocol 'serial'"),
+    ("tcp/127.0.0.1:70000", "out of range"),
+])
+def test_bad_endpoints(text, says):
+    with pytest.raises(ValueError, match=says):
+        check_endpoint(text)
+
+
+def test_endpoint_helpers():
+    assert split("tcp/[::1]:7447") == ("tcp", "::1", 7447)
+    assert with_port("tcp/[::1]:7447", 0) == "tcp/[::1]:0"
+    assert is_loopback("tcp/127.0.0.1:1") and not is_loopback("tcp/10.0.0.5:1")
+
+
+def test_bad_bus_endpoint_in_config_is_one_line_naming_the_key():
+    from controller.config import load_config
+    from controller.errors import ConfigError
+
+    with pytest.raises(ConfigError) as info:
+        load_config(None, ['bus.connect=["10.0.0.5:7447"]'])
+    text = str(info.value)
+    assert "bus.connect" in text and "expected PROTOCOL/HOST:PORT" in text and "\n" not in text
+
+
+if __name__ == "__main__":  # regenerate the golden files after a deliberate, versioned change
+    for name, message in built().items():
+        (GOLDEN / f"{name}.json").write_text(json.dumps(message, indent=2, sort_keys=True) + "\n")
+        print("wrote", GOLDEN / f"{name}.json")
