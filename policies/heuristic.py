@@ -3,7 +3,14 @@ of its minimum-area rectangle, the jaws closing along the rectangle's short side
 
     [policy]
     type = "heuristic"
-    threshold = 127        # grey level at or below which a pixel is an object
+    segment = "colour"     # "grey": the paper's rule alone
+
+What counts as an object pixel (`segment`): `grey` — grey level at or below `threshold` (127), the
+paper's rule, blind to light objects (yellow, white, pastel: a yellow box is grey ~205) on the
+white bin; `colour` (default) — the paper's rule, or a channel more than `colour_delta` from the
+bin's own colour (the median of the region: the floor dominates it), so every pixel the paper's
+rule finds is still found; `depth` — more than `min_height_m` above the bin floor (the far end of
+the region's depths), what a D435 sees whatever the colour.
 
 One grasp per object, ranked by score: the blob's area relative to the largest blob, cut to
 `square_score` of that for near-square blobs, whose rectangle has no short side to close across
@@ -44,6 +51,12 @@ class HeuristicPolicyConfig(PolicyConfig):
     """The factor a near-square blob's score is multiplied by."""
     margin_px: int = Field(default=0, ge=0, le=500)
     """Pixels trimmed off each side of the bin region before segmenting (the walls' shading)."""
+    segment: Literal["grey", "colour", "depth"] = "colour"
+    """Which pixels are objects: `grey` (the paper's), `colour` (grey or unlike the bin), `depth`."""
+    colour_delta: int = Field(default=40, ge=1, le=255)
+    """`colour`: a channel this far from the bin's median colour makes a pixel an object."""
+    min_height_m: float = Field(default=0.01, gt=0, le=0.5)
+    """`depth`: a pixel this much nearer than the bin floor is an object."""
 
     @model_validator(mode="after")
     def _areas_ordered(self) -> "HeuristicPolicyConfig":
@@ -61,11 +74,10 @@ class HeuristicPolicy(Policy):
     def rank(self, observation: Observation) -> list[Grasp]:
         import cv2  # the only policy work that needs OpenCV; keeps `import policies...` light
 
-        u0, v0, region = self._region(observation)
-        if region.size == 0:
+        u0, v0, u1, v1 = self._region(observation)
+        if u1 <= u0 or v1 <= v0:
             return []
-        grey = region if region.ndim == 2 else cv2.cvtColor(region, cv2.COLOR_RGB2GRAY)
-        _, mask = cv2.threshold(grey, self.cfg.threshold, 255, cv2.THRESH_BINARY_INV)
+        mask = self._mask(observation, u0, v0, u1, v1)
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
 
         scale = observation.width * observation.height / REFERENCE_PIXELS
@@ -88,17 +100,39 @@ class HeuristicPolicy(Policy):
         grasps.sort(key=lambda g: g.score, reverse=True)
         return grasps
 
-    def _region(self, observation: Observation) -> tuple[int, int, np.ndarray]:
-        """The part of the frame to segment, and its top-left pixel."""
+    def _region(self, observation: Observation) -> tuple[int, int, int, int]:
+        """The part of the frame to segment: the bin region less the margin, inside the frame."""
         h, w = observation.height, observation.width
         u0, v0, u1, v1 = observation.bin_region or (0, 0, w, h)
         m = self.cfg.margin_px
-        u0, v0 = max(0, u0 + m), max(0, v0 + m)
-        u1, v1 = min(w, u1 - m), min(h, v1 - m)
-        rgb = observation.rgb
+        return max(0, u0 + m), max(0, v0 + m), min(w, u1 - m), min(h, v1 - m)
+
+    def _mask(self, observation: Observation, u0: int, v0: int, u1: int, v1: int) -> np.ndarray:
+        """uint8, 255 where the region shows an object."""
+        import cv2
+
+        if self.cfg.segment == "depth":
+            if observation.depth is None:
+                raise ValueError("policy.segment = 'depth' needs a depth image; this camera gives none")
+            depth = observation.depth[v0:v1, u0:u1]
+            seen = depth[::4, ::4][np.isfinite(depth[::4, ::4]) & (depth[::4, ::4] > 0)]
+            if seen.size == 0:
+                return np.zeros(depth.shape, np.uint8)
+            floor = float(np.percentile(seen, 95))   # the floor is the farthest thing in the bin
+            return ((depth < floor - self.cfg.min_height_m) & (depth > 0)).astype(np.uint8) * 255
+        rgb = observation.rgb[v0:v1, u0:u1]
         if rgb.dtype != np.uint8:
             rgb = np.clip(rgb, 0, 255).astype(np.uint8)
-        return u0, v0, rgb[v0:max(v0, v1), u0:max(u0, u1)]
+        grey = rgb if rgb.ndim == 2 else cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        _, mask = cv2.threshold(grey, self.cfg.threshold, 255, cv2.THRESH_BINARY_INV)
+        if self.cfg.segment == "colour":
+            channels = cv2.split(rgb) if rgb.ndim == 3 else [rgb]
+            for channel in channels:
+                # a sparse sample is enough for the median and keeps this well inside the t_c budget
+                level = float(np.median(channel[::4, ::4]))
+                _, unlike = cv2.threshold(cv2.absdiff(channel, level), self.cfg.colour_delta, 255, cv2.THRESH_BINARY)
+                mask = cv2.bitwise_or(mask, unlike)
+        return mask
 
 
 def across_short_edge(corners: np.ndarray) -> tuple[tuple[float, float], float, float]:

@@ -123,6 +123,29 @@ def test_a_white_bin_and_a_threshold():
     assert len(policy(threshold=200).rank(observe(grey[:100, :100].copy()))) == 0  # one blob fills it all
 
 
+def test_light_objects_need_the_colour_rule():
+    img = frame()
+    cv2.fillPoly(img, [np.round(cv2.boxPoints(((640, 360), (220, 70), 20))).astype(np.int32)], (255, 220, 0))
+    assert policy(segment="grey").rank(observe(img)) == []          # yellow is grey ~205: the paper's rule misses it
+    g, = policy(segment="colour").rank(observe(img))
+    assert math.hypot(g.u - 640, g.v - 360) < 2 and angle_gap_deg(g.angle, math.radians(110)) < 1.5
+    # the colour rule keeps every object the grey rule finds
+    dark = frame([((300, 300), (120, 40), 0)])
+    assert len(policy(segment="colour").rank(observe(dark))) == len(policy(segment="grey").rank(observe(dark))) == 1
+
+
+def test_the_depth_rule_sees_what_is_above_the_floor():
+    depth = np.full((H, W), 1.0, np.float32)
+    corners = np.round(cv2.boxPoints(((500, 400), (200, 60), 135))).astype(np.int32)
+    cv2.fillPoly(depth, [corners], 0.95)                             # 5 cm tall, invisible in colour
+    obs = Observation(frame(), depth, CameraModel(Intrinsics.d435()), None)
+    g, = policy(segment="depth").rank(obs)
+    assert math.hypot(g.u - 500, g.v - 400) < 2 and angle_gap_deg(g.angle, math.radians(45)) < 1.5
+    assert policy(segment="depth", min_height_m=0.08).rank(obs) == []
+    with pytest.raises(ValueError, match="needs a depth image"):
+        policy(segment="depth").rank(observe(frame()))
+
+
 def test_grey_and_float_frames_are_accepted():
     img = frame([((640, 360), (200, 50), 30)])
     grey = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
@@ -135,6 +158,8 @@ def test_config_is_checked():
         scripted_config(policy={"type": "heuristic", "min_area_px": 500.0, "max_area_px": 100.0})
     with pytest.raises(ConfigError, match="policy.threshold"):
         scripted_config(policy={"type": "heuristic", "threshold": 300})
+    with pytest.raises(ConfigError, match="policy.segment"):
+        scripted_config(policy={"type": "heuristic", "segment": "edges"})
 
 
 def test_plan_times_the_ranking():
