@@ -200,7 +200,7 @@ class World(ABC):
         """Simulator ground truth of the last attempt; None on a real cell."""
         return None
 
-    def object_names(self, objects: str) -> list[str]:
+    def set_members(self, objects: str) -> list[str]:
         """The objects of the set spec `objects` (`ycb_l1+ycb_l2`), each as the spec of that one
         object, `<set>:<name>` (`ycb_l1:tennis_ball`). `[task] objects` accepts such a spec: with
         `num_objects = 1` the scene is that object alone (how `graspcell eval single` asks)."""

@@ -182,7 +182,7 @@ class ScriptedWorld(World):
     def truth(self) -> dict:
         return {"scripted": self.outcome.value, "holding": self._holding}
 
-    def object_names(self, objects: str) -> list[str]:
+    def set_members(self, objects: str) -> list[str]:
         names = []
         for part in objects.split("+"):
             name, _, one = part.partition(":")

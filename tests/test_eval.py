@@ -33,10 +33,10 @@ class ProbeWorld(ScriptedWorld):
             k = int(objects.rpartition("object")[2])
             self._entries = [parse_entry("success" if i < k - 1 else "empty") for i in range(4)]
 
-    def object_names(self, objects: str) -> list[str]:
+    def set_members(self, objects: str) -> list[str]:
         if not self.cfg.can_name:
-            return World.object_names(self, objects)
-        return super().object_names(objects)
+            return World.set_members(self, objects)
+        return super().set_members(objects)
 
 
 if "probe" not in registry.worlds.names():
@@ -60,9 +60,9 @@ def test_levels_follow_the_paper():
 
 def test_the_scripted_world_names_the_objects_of_a_set():
     world = ProbeWorld(probe_config())
-    names = world.object_names("ycb_l1+ycb_l2")
+    names = world.set_members("ycb_l1+ycb_l2")
     assert len(names) == 16 and names[0] == "ycb_l1:object1" and names[-1] == "ycb_l2:object8"
-    assert world.object_names("toys+ycb_l2:object3") == [f"toys:object{k}" for k in range(1, 26)] + ["ycb_l2:object3"]
+    assert world.set_members("toys+ycb_l2:object3") == [f"toys:object{k}" for k in range(1, 26)] + ["ycb_l2:object3"]
 
 
 OBJECTS = "ycb_l1:object1+ycb_l1:object4+ycb_l2:object2+ycb_l2:object6"

@@ -5,7 +5,7 @@
     graspcell eval clutter --objects ycb_l1+ycb_l2 --trials 5 --attempts 20 --seeds 0 100 --out runs/clutter
 
 `single`: each object of the sets alone in the bin (`[task] objects = "<set>:<name>"`,
-`num_objects = 1`, the names from `World.object_names`), `attempts` attempts each, every picked
+`num_objects = 1`, the names from `World.set_members`), `attempts` attempts each, every picked
 object put back (`place = "back"`) and no early end for failures in a row; per-object, per-level
 and per-seed success rates. `clutter`: `trials` clutter-removal trials of `attempts` attempts on
 `num_objects` objects; the trial ends when the bin is clear or the budget is spent (the paper's
@@ -45,7 +45,7 @@ def eval_single(cfg: Config, *, out: str | Path, seeds: list[int] | None = None,
     n = cfg.task.attempts
     base = derive(cfg, {"task": {"num_objects": 1, "trials": 1, "place": "back"},
                         "cycle": {"consecutive_failures_limit": n}})
-    names = object_names(base)
+    names = single_objects(base)
     log.info("eval single", objects=cfg.task.objects, count=len(names), attempts_per_object=n, seeds=seeds,
              resolved=base.to_dict())
     protocol = {"kind": "single", "objects": cfg.task.objects, "object_names": names,
@@ -167,16 +167,16 @@ def run_cell(cfg: Config, listeners: list[CycleListener] | None = None) -> Runne
     return runner
 
 
-def object_names(cfg: Config) -> list[str]:
+def single_objects(cfg: Config) -> list[str]:
     """The one-object specs of `cfg.task.objects`, as the configured world names them."""
     from controller import registry
 
     world = registry.worlds.entry(cfg.world.type).factory_for(None)(cfg)  # no I/O: nothing to close
     try:
-        names = world.object_names(cfg.task.objects)
+        names = world.set_members(cfg.task.objects)
     except NotImplementedError:
         raise ConfigError(f"world.type: '{cfg.world.type}' cannot put one named object in the bin, "
-                          f"which eval single needs; use a world that can (scripted, pybullet)") from None
+                          f"which eval single needs (World.set_members); the scripted world can") from None
     except ValueError as exc:
         raise ConfigError(f"task.objects: {exc}") from None
     if not names:
