@@ -18,6 +18,7 @@ finds the port taken, listens on a free one and connects to the first, which for
 
 from __future__ import annotations
 
+import functools
 import json
 import threading
 import time
@@ -132,6 +133,12 @@ def client_plan(connect: list[str], mode: str = "client", timeout_s: float = 3.0
     return SessionPlan(mode, [], [endpoints.check_endpoint(e) for e in connect], False, True, timeout_s)
 
 
+@functools.lru_cache(maxsize=None)
+def json_encoding(schema: str) -> zenoh.Encoding:
+    """`application/json;<schema>`: the contract's "JSON with the same schema id" (built once each)."""
+    return zenoh.Encoding.APPLICATION_JSON.with_schema(schema)
+
+
 class Publisher:
     """A declared zenoh publisher that puts JSON with its schema id as the encoding's schema."""
 
@@ -144,8 +151,7 @@ class Publisher:
         return bool(self._pub.matching_status.matching)
 
     def put(self, payload: bytes, schema: str | None = None) -> None:
-        enc = zenoh.Encoding.APPLICATION_JSON.with_schema(schema) if schema else None
-        self._pub.put(payload, encoding=enc)
+        self._pub.put(payload, encoding=json_encoding(schema) if schema else None)
 
     def put_bytes(self, payload: bytes, encoding: str) -> None:
         self._pub.put(payload, encoding=zenoh.Encoding(encoding))
@@ -181,9 +187,10 @@ class BusSession:
     def publisher(self, key: str, *, reliable: bool = True) -> Publisher:
         """`reliable`: BLOCK congestion (state, attempts, summaries); off: DROP (frames)."""
         congestion = zenoh.CongestionControl.BLOCK if reliable else zenoh.CongestionControl.DROP
+        # express=False lets zenoh batch: a put then costs the runner thread ~1/5 of an express one
+        # (benchmarks/bus_latency.py), for a latency that stays well under a millisecond
         pub = self.session.declare_publisher(key, congestion_control=congestion,
-                                             reliability=zenoh.Reliability.RELIABLE,
-                                             express=reliable)
+                                             reliability=zenoh.Reliability.RELIABLE, express=False)
         self._keep(pub)
         return Publisher(pub, key)
 

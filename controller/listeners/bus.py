@@ -23,7 +23,7 @@ import structlog
 import zenoh
 
 from controller import messages as msgs
-from controller.bus import BusSession, Publisher, keys
+from controller.bus import BusSession, Publisher, json_encoding, keys
 from controller.commands import CommandDesk
 from controller.listeners.base import CycleListener
 
@@ -142,7 +142,7 @@ class BusPublisher(CycleListener):
                   "summary": keys.summary(self.cell), "frames": keys.frames(self.cell),
                   "cmd": keys.cmd(self.cell), "info": key, "alive": keys.alive(self.cell)},
             pid=os.getpid(), started_t=self._started_t, publish_frames=self.bus_cfg.publish_frames)
-        query.reply(key, msgs.encode(message), encoding=zenoh.Encoding.APPLICATION_JSON.with_schema(msgs.INFO))
+        query.reply(key, msgs.encode(message), encoding=json_encoding(msgs.INFO))
 
     def _on_status_query(self, query: zenoh.Query) -> None:
         with self._lock:
@@ -152,11 +152,11 @@ class BusPublisher(CycleListener):
         for key, message in last.items():
             if zenoh.KeyExpr(key).intersects(query.key_expr):
                 query.reply(key, msgs.encode(message),
-                            encoding=zenoh.Encoding.APPLICATION_JSON.with_schema(schemas[key]))
+                            encoding=json_encoding(schemas[key]))
 
     def _reply(self, query: zenoh.Query, key: str, body: dict[str, Any]) -> None:
         message = msgs.reply_message(self.cell, self.seq.next(key), **body)
-        query.reply(key, msgs.encode(message), encoding=zenoh.Encoding.APPLICATION_JSON.with_schema(msgs.REPLY))
+        query.reply(key, msgs.encode(message), encoding=json_encoding(msgs.REPLY))
 
     def _status(self) -> dict[str, Any]:
         r = self.runner
