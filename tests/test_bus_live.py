@@ -241,3 +241,36 @@ def _no_cell_outlives_its_test():
     yield
     while CellThread.started:
         CellThread.started.pop().abandon()
+
+
+def test_policy_swap_shows_in_later_state_messages():
+    port = free_port()
+    cell = CellThread(live_config("policy", port), forever=True).start(listening_on=port)
+    got = Collector()
+    with plain_session(connect=[endpoint(port)], mode="client") as session:
+        sub = session.declare_subscriber("graspcell/policy/status/state", got)
+        assert got.wait_for(lambda c: len(states(c)) >= 2)
+        reply = command(session, "policy", "policy", name="random")
+        assert reply["ok"] and reply["applies"] == "at the next observe" and reply["policy"] == "random"
+        assert got.wait_for(lambda c: sum(m["policy"] == "random" for m in states(c)) >= 5)
+        sub.undeclare()
+        stop(session, cell, "policy")
+    seen = states(got)
+    first = next(i for i, m in enumerate(seen) if m["policy"] == "random")
+    assert seen[first]["prev"] == "observe" and all(m["policy"] == "random" for m in seen[first:])
+
+
+def test_a_second_cell_on_a_taken_port_falls_back_to_the_first_as_its_hub():
+    port = free_port()
+    first = CellThread(live_config("hub", port, bus={"hub_fallback": True}), forever=True).start(listening_on=port)
+    got = Collector()
+    with plain_session(connect=[endpoint(port)], mode="client") as session:
+        sub = session.declare_subscriber("graspcell/*/status/state", got)
+        assert got.wait_for(lambda c: len(states(c, "hub")) >= 2)
+        # the same listen endpoint: without the fallback this cell could not open its session
+        second = CellThread(live_config("spoke", port, bus={"hub_fallback": True}), forever=True).start()
+        assert got.wait_for(lambda c: len(states(c, "spoke")) >= 5), "the hub did not forward the second cell"
+        assert command(session, "spoke", "status")["ok"]
+        sub.undeclare()
+        stop(session, second, "spoke")
+        stop(session, first, "hub")
