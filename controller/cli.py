@@ -50,6 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     diagram.add_argument("--out", required=True, metavar="FILE", help=".svg/.png (Graphviz), .dot or .mmd")
     _bus_client_parsers(sub)
     _eval_parser(sub)
+    _train_parser(sub)
     from controller import cli_collect
 
     cli_collect.add_parsers(sub)
@@ -90,6 +91,8 @@ def _dispatch(args: argparse.Namespace) -> int:
         from controller import cli_collect
 
         return cli_collect.dispatch(args)
+    if args.verb == "train":
+        return _train(args)
     if args.verb == "eval":
         return _eval(args)
     if args.verb in ("watch", "send"):
@@ -233,8 +236,8 @@ def _train_parser(sub) -> None:
     t.add_argument("--val-split", type=float, default=0.1, metavar="F", help="held-out validation fraction (default: 0.1)")
     t.add_argument("--epochs", type=int, default=20, metavar="N", help="at most N epochs; early stop (default: 20)")
     t.add_argument("--seed", type=int, default=0, metavar="S", help="initialisation, split and augmentation seed (default: 0)")
-    t.add_argument("--arch", choices=["fast", "paper"], default="fast",
-                   help="fast: the small half-scale network (default); paper: AlexNet conv1-5 + the paper's head")
+    t.add_argument("--arch", choices=["fast", "paper", "tiny"], default="fast",
+                   help="fast: the small half-scale network (default); paper: AlexNet conv1-5 + the paper's head; tiny: for quick checks")
     t.add_argument("--batch-size", type=int, default=128, metavar="N", help="default: 128 (the paper's)")
     t.add_argument("--lr", type=float, metavar="LR", help="a constant rate (default: the paper's 1e-4 + 9e-4 exp(-step/1000))")
     t.add_argument("--patience", type=int, default=4, metavar="N", help="stop after N epochs without a lower val loss")

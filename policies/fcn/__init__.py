@@ -1,0 +1,1 @@
+"""The learned grasp policies' network, model files, data pipeline and training (imports torch)."""

@@ -1,0 +1,273 @@
+"""Training data: graspcell.dataset/1 directories read shard by shard with pyarrow, never all at once.
+
+    mix = DataMix.open(["data/rigidsoft:0.5", "data/toys"], val_split=0.1, seed=0)
+    for images, bins, labels in mix.batches("train", epoch=0, batch_size=128, input_px=80, augment=True):
+        ...
+
+A sample is one attempt: its crop (PNG, centred on the grasp, NOT rotated to the grasp angle), the
+executed angle's bin and the success label. Which attempts are used (a dataset's FRACTION) and
+which are held out for validation are decided by a hash of the attempt id and the seed, so they
+are the same on every epoch, on every machine, and a 50% subset is contained in the 100% set.
+
+Augmentation respects the angle: the crop is rotated by a multiple of 10 degrees about its centre
+(the grasp point), which moves the executed bin by the same number of bins, and mirrored, which maps
+angle a to pi - a.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator
+
+import cv2
+import numpy as np
+import pyarrow.parquet as pq
+
+from controller.errors import DatasetError
+from policies import angles
+
+DATASET_FORMAT = "graspcell.dataset/1"
+READ_COLUMNS = ["attempt", "angle", "label", "crop_png"]
+INDEX_COLUMNS = ["attempt", "label", "crop_px"]
+READ_ROWS = 256          # rows per pyarrow batch: bounds the memory of one read
+SHUFFLE_BUFFER = 2048    # samples (PNG bytes) held for shuffling across shards
+
+
+def parse_data_arg(text: str) -> tuple[Path, float]:
+    """`DIR[:FRACTION]` -> (path, fraction in (0, 1]); FRACTION may be 0.5 or 50%."""
+    head, sep, tail = text.rpartition(":")
+    if not sep or not tail or "/" in tail or "\\" in tail:
+        return Path(text), 1.0
+    raw = tail.strip()
+    try:
+        frac = float(raw[:-1]) / 100 if raw.endswith("%") else float(raw)
+    except ValueError:
+        raise DatasetError(f"--data {text}: FRACTION must be a number in (0, 1] or a percentage, got {raw!r}") from None
+    if not 0 < frac <= 1:
+        raise DatasetError(f"--data {text}: FRACTION must be in (0, 1] (or 1%..100%), got {raw!r}")
+    return Path(head), frac
+
+
+def _hash01(attempt: np.ndarray, salt: int) -> np.ndarray:
+    """A uniform number in [0, 1) per attempt id (splitmix64), stable across runs and machines."""
+    with np.errstate(over="ignore"):
+        x = attempt.astype(np.uint64) + np.uint64((salt * 0x9E3779B97F4A7C15) & 0xFFFFFFFFFFFFFFFF)
+        x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        x = x ^ (x >> np.uint64(31))
+    return (x >> np.uint64(11)).astype(np.float64) / float(1 << 53)
+
+
+@dataclass
+class Source:
+    """One dataset directory and the fraction of its attempts used."""
+
+    path: Path
+    fraction: float
+    info: dict
+    shards: list[Path]
+    crop_px: int
+    counts: dict = field(default_factory=dict)  # filled by DataMix.index: train/val x pos/neg
+
+    @classmethod
+    def open(cls, path: Path, fraction: float) -> "Source":
+        info_path = path / "info.json"
+        if not path.is_dir():
+            raise DatasetError(f"{path}: no such dataset directory; collect one with `graspcell collect`")
+        try:
+            info = json.loads(info_path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise DatasetError(f"{path}: no info.json; not a graspcell dataset") from None
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise DatasetError(f"{info_path}: unreadable ({exc.__class__.__name__})") from None
+        fmt = info.get("format") if isinstance(info, dict) else None
+        if fmt != DATASET_FORMAT:
+            raise DatasetError(f"{path}: dataset format {fmt!r}; this version reads {DATASET_FORMAT!r} only")
+        shards = sorted((path / "shards").glob("part-*.parquet"))
+        if not shards:
+            raise DatasetError(f"{path}: no shards/part-*.parquet; the dataset holds no attempts")
+        crop = info.get("crop_px")
+        if not isinstance(crop, int) or crop < 16:
+            raise DatasetError(f"{info_path}: crop_px must be an integer >= 16, got {crop!r}")
+        return cls(path, fraction, info, shards, crop)
+
+    def name(self) -> str:
+        return str(self.info.get("name") or self.path.name)
+
+
+class DataMix:
+    """One dataset or a mix, with a deterministic train/validation split."""
+
+    def __init__(self, sources: list[Source], val_split: float, seed: int):
+        self.sources = sources
+        self.val_split = val_split
+        self.seed = seed
+        self.crop_px = sources[0].crop_px
+
+    @classmethod
+    def open(cls, specs: list[str], val_split: float = 0.1, seed: int = 0) -> "DataMix":
+        if not specs:
+            raise DatasetError("--data: give at least one dataset, DIR[:FRACTION]")
+        if not 0 < val_split < 1:
+            raise DatasetError(f"--val-split {val_split}: must be in (0, 1)")
+        sources = [Source.open(*parse_data_arg(s)) for s in specs]
+        sizes = {s.crop_px for s in sources}
+        if len(sizes) > 1:
+            desc = ", ".join(f"{s.path}={s.crop_px}px" for s in sources)
+            raise DatasetError(f"--data: crops differ in size ({desc}); mix datasets of one crop size")
+        mix = cls(sources, val_split, seed)
+        mix.index()
+        return mix
+
+    def _masks(self, source_idx: int, attempt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(used, is_val) per attempt. The fraction's hash does not depend on the seed, so a
+        dataset's 50% is the same attempts whatever the seed; the split does."""
+        src = self.sources[source_idx]
+        used = _hash01(attempt, 7919 + source_idx) < src.fraction
+        is_val = _hash01(attempt, 104729 + self.seed) < self.val_split
+        return used, is_val
+
+    def index(self) -> None:
+        """One pass over the small columns: counts, class balance, crop sizes, unique attempts."""
+        for i, src in enumerate(self.sources):
+            c = {"train_pos": 0, "train_neg": 0, "val_pos": 0, "val_neg": 0, "rows": 0}
+            for shard in src.shards:
+                table = _read(shard, INDEX_COLUMNS)
+                attempt = table.column("attempt").to_numpy()
+                label = table.column("label").to_numpy(zero_copy_only=False).astype(bool)
+                crop = table.column("crop_px").to_numpy()
+                bad = crop[crop != src.crop_px]
+                if bad.size:
+                    raise DatasetError(f"{shard}: crop_px {int(bad[0])} differs from info.json's {src.crop_px}")
+                used, is_val = self._masks(i, attempt)
+                tr, va = used & ~is_val, used & is_val
+                c["rows"] += len(attempt)
+                c["train_pos"] += int((label & tr).sum()); c["train_neg"] += int((~label & tr).sum())
+                c["val_pos"] += int((label & va).sum()); c["val_neg"] += int((~label & va).sum())
+            src.counts = c
+
+    def count(self, split: str) -> int:
+        return sum(s.counts[f"{split}_pos"] + s.counts[f"{split}_neg"] for s in self.sources)
+
+    def positives(self, split: str) -> int:
+        return sum(s.counts[f"{split}_pos"] for s in self.sources)
+
+    def describe(self) -> list[dict]:
+        """Per dataset: what the sidecar records."""
+        return [{
+            "path": str(s.path), "name": s.name(), "format": s.info.get("format"), "fraction": s.fraction,
+            "gripper": s.info.get("gripper"), "objects": s.info.get("objects"),
+            "code_version": s.info.get("code_version"), **s.counts,
+        } for s in self.sources]
+
+    def samples(self, split: str, rng: np.random.Generator | None) -> Iterator[tuple[bytes, float, bool]]:
+        """(png, angle, label) of the split, shard by shard; shuffled shard order when `rng`."""
+        want_val = split == "val"
+        order = [(i, shard) for i, s in enumerate(self.sources) for shard in s.shards]
+        if rng is not None:
+            order = [order[j] for j in rng.permutation(len(order))]
+        for i, shard in order:
+            for batch in pq.ParquetFile(shard).iter_batches(batch_size=READ_ROWS, columns=READ_COLUMNS):
+                attempt = batch.column(0).to_numpy()
+                used, is_val = self._masks(i, attempt)
+                keep = np.flatnonzero(used & (is_val == want_val))
+                if not keep.size:
+                    continue
+                ang = batch.column(1).to_numpy()
+                lab = batch.column(2).to_numpy(zero_copy_only=False)
+                png = batch.column(3)
+                for j in keep:
+                    yield png[j].as_py(), float(ang[j]), bool(lab[j])
+
+    def batches(self, split: str, *, epoch: int, batch_size: int, input_px: int, augment: bool,
+                ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """(N, 3, input_px, input_px) uint8 RGB, (N,) int64 bins, (N,) float32 labels.
+
+        Training batches are shuffled through a bounded buffer (seed, epoch); validation batches
+        come in file order without augmentation.
+        """
+        train = split == "train"
+        rng = np.random.default_rng([self.seed, epoch]) if train else None
+        stream = self.samples(split, rng)
+        if train:
+            stream = _shuffled(stream, SHUFFLE_BUFFER, rng)
+        aug_rng = np.random.default_rng([self.seed, epoch, 1]) if augment else None
+        chunk: list[tuple[bytes, float, bool]] = []
+        for item in stream:
+            chunk.append(item)
+            if len(chunk) == batch_size:
+                yield make_batch(chunk, input_px, aug_rng)
+                chunk = []
+        if chunk:
+            yield make_batch(chunk, input_px, aug_rng)
+
+
+def _read(shard: Path, columns: list[str]):
+    try:
+        return pq.read_table(shard, columns=columns)
+    except Exception as exc:  # pyarrow raises ArrowInvalid, KeyError, OSError... for a bad shard
+        raise DatasetError(f"{shard}: unreadable shard or missing columns {columns} ({str(exc).splitlines()[0][:100]})") from None
+
+
+def _shuffled(items: Iterator, size: int, rng: np.random.Generator) -> Iterator:
+    buf: list = []
+    for item in items:
+        if len(buf) < size:
+            buf.append(item)
+            continue
+        j = int(rng.integers(size))
+        yield buf[j]
+        buf[j] = item
+    order = rng.permutation(len(buf))
+    for j in order:
+        yield buf[j]
+
+
+def decode_crop(png: bytes) -> np.ndarray:
+    """PNG bytes -> H x W x 3 uint8 RGB."""
+    img = cv2.imdecode(np.frombuffer(png, dtype=np.uint8), cv2.IMREAD_COLOR)
+    if img is None:
+        raise DatasetError("crop_png: a crop is not a decodable PNG")
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def resize_to(img: np.ndarray, side: int) -> np.ndarray:
+    if img.shape[0] == side and img.shape[1] == side:
+        return img
+    interp = cv2.INTER_AREA if side < img.shape[0] else cv2.INTER_LINEAR
+    return cv2.resize(img, (side, side), interpolation=interp)
+
+
+def rotate_crop(img: np.ndarray, steps: int) -> np.ndarray:
+    """`img` rotated about its centre by steps x 10 degrees, from +u towards +v (so a grasp in
+    bin k is in bin k + steps afterwards). Corners are filled by reflection."""
+    if steps % angles.N_BINS == 0:
+        return img
+    h, w = img.shape[:2]
+    # cv2's positive angle turns from +u towards -v on screen (v down): negate for our sense.
+    m = cv2.getRotationMatrix2D(((w - 1) / 2, (h - 1) / 2), -math.degrees(steps * angles.BIN_WIDTH), 1.0)
+    return cv2.warpAffine(img, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
+
+
+def make_batch(chunk: list[tuple[bytes, float, bool]], input_px: int, rng: np.random.Generator | None):
+    n = len(chunk)
+    images = np.empty((n, input_px, input_px, 3), dtype=np.uint8)
+    bins = np.empty(n, dtype=np.int64)
+    labels = np.empty(n, dtype=np.float32)
+    for i, (png, angle, label) in enumerate(chunk):
+        img = resize_to(decode_crop(png), input_px)
+        k = angles.angle_to_bin(angle)
+        if rng is not None:
+            steps = int(rng.integers(angles.N_BINS))
+            img = rotate_crop(img, steps)
+            k = angles.shift_bin(k, steps)
+            if rng.random() < 0.5:  # mirror u: angle a -> pi - a, bin k -> 17 - k
+                img = img[:, ::-1]
+                k = angles.N_BINS - 1 - k
+        images[i] = img
+        bins[i] = k
+        labels[i] = 1.0 if label else 0.0
+    return np.ascontiguousarray(images.transpose(0, 3, 1, 2)), bins, labels

@@ -1,0 +1,114 @@
+"""A trained grasp model on disk: safetensors weights plus a JSON sidecar (contract section 5).
+
+    save_model(net, "models/rigidsoft.safetensors", sidecar)   # also writes models/rigidsoft.json
+    net, sidecar = load_model("models/rigidsoft.safetensors")
+
+The sidecar says everything needed to use the weights correctly: the architecture, the angle-bin
+convention, the crop and input sizes, and where the weights came from (datasets with fractions,
+seed, validation metrics, code version). Loading refuses, in one line (ModelFileError, exit 2),
+a file that is not safetensors, a sidecar that is missing or of another schema, an unknown
+architecture, another angle convention, or weights that do not fit the architecture.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from controller.errors import ModelFileError
+from policies import angles
+from policies.fcn.network import ARCHITECTURES, GraspFCN, build
+
+MODEL_SCHEMA = "graspcell.model/1"
+
+
+def sidecar_path(weights: str | Path) -> Path:
+    return Path(weights).with_suffix(".json")
+
+
+def weights_path(out: str | Path) -> Path:
+    """`--out MODEL`: the weights file, `.safetensors` added when MODEL has no such suffix."""
+    out = Path(out)
+    return out if out.suffix == ".safetensors" else out.with_name(out.name + ".safetensors")
+
+
+def make_sidecar(net: GraspFCN, *, crop_px: int, **fields: Any) -> dict[str, Any]:
+    """The fixed part of a sidecar for `net`; `fields` adds datasets, seed, validation, ..."""
+    return {
+        "schema": MODEL_SCHEMA,
+        "architecture": net.architecture,
+        "angle_bins": {"count": angles.N_BINS, "convention": angles.CONVENTION},
+        "input": {"crop_px": int(crop_px), "input_px": net.input_px, "stride_px": net.stride_px},
+        **fields,
+    }
+
+
+def save_model(net: GraspFCN, path: str | Path, sidecar: dict[str, Any]) -> Path:
+    from safetensors.torch import save_file
+
+    path = weights_path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    state = {k: v.detach().contiguous().cpu() for k, v in net.state_dict().items()}
+    save_file(state, str(path), metadata={"schema": MODEL_SCHEMA, "architecture": net.architecture})
+    sidecar_path(path).write_text(json.dumps(sidecar, indent=2, sort_keys=False) + "\n", encoding="utf-8")
+    return path
+
+
+def read_sidecar(path: str | Path) -> dict[str, Any]:
+    """The checked sidecar of the model at `path` (weights not read)."""
+    path = Path(path)
+    side = sidecar_path(path)
+    if not path.is_file():
+        raise ModelFileError(f"{path}: no such model file; train one with `graspcell train`")
+    if not side.is_file():
+        raise ModelFileError(f"{path}: no sidecar {side.name} beside it; a model is MODEL.safetensors + MODEL.json")
+    try:
+        doc = json.loads(side.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ModelFileError(f"{side}: not a JSON sidecar ({exc.__class__.__name__})") from None
+    if not isinstance(doc, dict) or doc.get("schema") != MODEL_SCHEMA:
+        got = doc.get("schema") if isinstance(doc, dict) else type(doc).__name__
+        raise ModelFileError(f"{side}: schema {got!r}, expected {MODEL_SCHEMA!r}")
+    arch = doc.get("architecture")
+    if arch not in ARCHITECTURES:
+        raise ModelFileError(f"{side}: architecture {arch!r}; known: {', '.join(ARCHITECTURES)}")
+    bins = doc.get("angle_bins") or {}
+    if bins.get("count") != angles.N_BINS or bins.get("convention") != angles.CONVENTION:
+        raise ModelFileError(f"{side}: angle bins {bins.get('convention')!r} are not this code's {angles.CONVENTION!r}")
+    crop = (doc.get("input") or {}).get("crop_px")
+    if not isinstance(crop, int) or crop < 16:
+        raise ModelFileError(f"{side}: input.crop_px must be an integer >= 16 (got {crop!r})")
+    return doc
+
+
+def load_model(path: str | Path) -> tuple[GraspFCN, dict[str, Any]]:
+    """The network (eval mode) and its sidecar."""
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    path = Path(path)
+    doc = read_sidecar(path)
+    try:
+        state = load_file(str(path))
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise ModelFileError(f"{path}: not a safetensors weights file ({str(exc).splitlines()[0][:80]})") from None
+    net = build(doc["architecture"])
+    own = net.state_dict()
+    for key, tensor in own.items():
+        if key not in state:
+            raise ModelFileError(f"{path}: weights lack {key}; not a '{doc['architecture']}' model")
+        if tuple(state[key].shape) != tuple(tensor.shape):
+            raise ModelFileError(f"{path}: {key} has shape {tuple(state[key].shape)}, a '{doc['architecture']}' model has {tuple(tensor.shape)}")
+    extra = sorted(set(state) - set(own))
+    if extra:
+        raise ModelFileError(f"{path}: unexpected tensor {extra[0]}; not a '{doc['architecture']}' model")
+    net.load_state_dict(state)
+    net.eval()
+    return net, doc
+
+
+def num_parameters(net: torch.nn.Module) -> int:
+    return sum(p.numel() for p in net.parameters())

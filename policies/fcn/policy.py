@@ -1,0 +1,106 @@
+"""The `fcn` policy: one dense pass of the grasp network over the bin region.
+
+    [policy]
+    type = "fcn"
+    model = "models/rigidsoft.safetensors"   # + models/rigidsoft.json beside it
+
+The region (the bin, widened by half a crop so that grasps at the bin's edge see their surroundings,
+mirrored where it runs off the frame) is scaled by input_px / crop_px, so the network sees objects at
+the scale of its training crops, and passed through the network once. Output cell (i, j) is the
+crop centred on region pixel (offset + stride * (j, i)) / scale; its 18 success probabilities
+score 18 grasps there. Grasps are ranked by probability; the runner explores among the top k.
+"""
+
+from __future__ import annotations
+
+import os
+
+import cv2
+import numpy as np
+import torch
+
+from adapters.base import Observation
+from controller.errors import ModelFileError
+from policies.angles import N_BINS, bins_to_angles
+from policies.base import Grasp, Policy
+from policies.fcn.config import FcnPolicyConfig  # noqa: F401  (re-exported)
+from policies.fcn.model import load_model
+from policies.fcn.network import GraspFCN
+
+
+def set_threads(threads: int | None) -> None:
+    torch.set_num_threads(threads or os.cpu_count() or 1)
+
+
+def padded_region(obs: Observation, use_bin: bool, margin: int) -> tuple[np.ndarray, int, int]:
+    """The region's pixels widened by `margin`, mirrored past the frame's edges, and the frame
+    coordinates of its top-left pixel."""
+    u0, v0, u1, v1 = obs.bin_region if (use_bin and obs.bin_region) else (0, 0, obs.width, obs.height)
+    u0, v0, u1, v1 = u0 - margin, v0 - margin, u1 + margin, v1 + margin
+    cu0, cv0, cu1, cv1 = max(u0, 0), max(v0, 0), min(u1, obs.width), min(v1, obs.height)
+    img = obs.rgb[cv0:cv1, cu0:cu1]
+    pads = (cv0 - v0, v1 - cv1, cu0 - u0, u1 - cu1)
+    if any(pads):
+        img = cv2.copyMakeBorder(np.ascontiguousarray(img), *pads, borderType=cv2.BORDER_REFLECT_101)
+    return img, u0, v0
+
+
+class FcnPolicy(Policy):
+    name = "fcn"
+
+    def __init__(self, cfg):
+        self.cfg = cfg.policy
+        self.net: GraspFCN | None = None
+        self.sidecar: dict = {}
+
+    def load(self) -> None:
+        if not self.cfg.model:
+            raise ModelFileError(f"policy.model: the {self.cfg.type} policy needs a model file; "
+                                 "train one with `graspcell train --data DIR --out MODEL`")
+        set_threads(self.cfg.threads)
+        self.net, self.sidecar = load_model(self.cfg.model)
+        self.crop_px = int(self.sidecar["input"]["crop_px"])
+        self.scale = self.net.input_px / self.crop_px
+
+    def success_map(self, obs: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(18, H', W') success probabilities and the frame (u, v) of every output cell."""
+        if self.net is None:
+            self.load()
+        net = self.net
+        margin = self.crop_px // 2
+        img, u0, v0 = padded_region(obs, self.cfg.region == "bin", margin)
+        h, w = img.shape[:2]
+        if self.scale != 1.0:
+            size = (max(net.input_px, round(w * self.scale)), max(net.input_px, round(h * self.scale)))
+            interp = cv2.INTER_AREA if self.scale < 1 else cv2.INTER_LINEAR
+            img = cv2.resize(img, size, interpolation=interp)
+        x = torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1)))[None]
+        with torch.inference_mode():
+            probs = net.success_map(x)[0].numpy()
+        rows, cols = probs.shape[1:]
+        sx, sy = w / img.shape[1], h / img.shape[0]   # frame pixels per network pixel, per axis
+        # network pixel q maps back to region pixel (q + 0.5) * s - 0.5
+        us = u0 + (net.offset_px + net.stride_px * np.arange(cols) + 0.5) * sx - 0.5
+        vs = v0 + (net.offset_px + net.stride_px * np.arange(rows) + 0.5) * sy - 0.5
+        return probs, us, vs
+
+    def rank(self, observation: Observation) -> list[Grasp]:
+        probs, us, vs = self.success_map(observation)
+        return ranked(probs.reshape(N_BINS, -1), *np.meshgrid(us, vs), observation, self.cfg.max_grasps)
+
+
+def ranked(scores: np.ndarray, u: np.ndarray, v: np.ndarray, obs: Observation, limit: int) -> list[Grasp]:
+    """The `limit` best grasps from (18, P) scores at P centres, those outside the bin dropped."""
+    u, v = u.ravel(), v.ravel()
+    u0, v0, u1, v1 = obs.bin_region or (0, 0, obs.width, obs.height)
+    inside = (u >= u0) & (u <= u1 - 1) & (v >= v0) & (v <= v1 - 1)
+    scores = np.where(inside[None, :], scores, -np.inf)
+    flat = scores.ravel()
+    limit = min(limit, int(inside.sum()) * N_BINS)
+    if limit <= 0:
+        return []
+    top = np.argpartition(-flat, limit - 1)[:limit]
+    top = top[np.argsort(-flat[top], kind="stable")]
+    k, p = np.divmod(top, scores.shape[1])
+    ang = bins_to_angles(k)
+    return [Grasp(float(u[j]), float(v[j]), float(a), float(flat[t])) for t, j, a in zip(top, p, ang)]

@@ -1,0 +1,254 @@
+"""Training the grasp network: masked cross-entropy on the executed angle bin, Adam, early stop.
+
+    result = train(mix, TrainSettings(architecture="fast", epochs=10, seed=0), progress=True)
+
+Only the executed bin's (fail, success) pair enters the loss: the other 17 bins of a sample get no
+gradient at all (the paper's one-hot mask). The learning rate follows the paper's schedule
+lr = 1e-4 + 9e-4 * exp(-step / 1000) unless a constant rate is given. The weights kept are those of
+the epoch with the lowest validation loss; training stops after `patience` epochs without a better one.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from policies.fcn.data import DataMix
+from policies.fcn.network import GraspFCN, build, load_alexnet_features
+
+
+@dataclass
+class TrainSettings:
+    architecture: str = "fast"
+    epochs: int = 20
+    batch_size: int = 128
+    lr: float | None = None
+    """A constant learning rate; None: the paper's schedule."""
+    weight_decay: float = 0.0
+    seed: int = 0
+    patience: int = 4
+    """Stop after this many epochs without a lower validation loss."""
+    augment: bool = True
+    freeze_backbone: bool = False
+    alexnet_weights: str = ""
+    """A torchvision AlexNet state dict for the `paper` backbone (then frozen, as in the paper)."""
+    max_steps: int | None = None
+    """Stop after this many optimiser steps (benchmarks)."""
+    threads: int | None = None
+
+
+def paper_lr(step: int) -> float:
+    return 1e-4 + 9e-4 * math.exp(-step / 1000.0)
+
+
+def masked_loss(logits: torch.Tensor, bins: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+    """Cross-entropy of the executed bin's pair only. `logits` (N, 18, 2) or (N, 18, 2, 1, 1)."""
+    pair = executed_pair(logits, bins)
+    return F.cross_entropy(pair, labels.long())
+
+
+def executed_pair(logits: torch.Tensor, bins: torch.Tensor) -> torch.Tensor:
+    """(N, 2) logits of each sample's executed bin."""
+    flat = logits.reshape(logits.shape[0], -1, 2)
+    return flat[torch.arange(flat.shape[0]), bins]
+
+
+@dataclass
+class EpochStats:
+    epoch: int
+    steps: int
+    train_loss: float
+    train_acc: float
+    val_loss: float
+    val_acc: float
+    val_balanced_acc: float
+    seconds: float
+    lr: float
+
+
+@dataclass
+class TrainResult:
+    net: GraspFCN
+    history: list[EpochStats]
+    best_epoch: int
+    stopped_early: bool
+    samples_per_s: float
+    settings: TrainSettings
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def best(self) -> EpochStats:
+        return next(h for h in self.history if h.epoch == self.best_epoch)
+
+    def validation(self) -> dict[str, Any]:
+        b = self.best
+        return {"epoch": b.epoch, "loss": b.val_loss, "accuracy": b.val_acc, "balanced_accuracy": b.val_balanced_acc}
+
+
+def evaluate(net: GraspFCN, mix: DataMix, batch_size: int) -> tuple[float, float, float]:
+    """Validation (loss, accuracy, balanced accuracy) on the executed bins, no augmentation."""
+    net.eval()
+    total, loss_sum, correct = 0, 0.0, 0
+    tp = fn = tn = fp = 0
+    with torch.inference_mode():
+        for images, bins, labels in mix.batches("val", epoch=0, batch_size=batch_size,
+                                                 input_px=net.input_px, augment=False):
+            pair = executed_pair(net.logits(torch.from_numpy(images)), torch.from_numpy(bins))
+            y = torch.from_numpy(labels).long()
+            loss_sum += float(F.cross_entropy(pair, y, reduction="sum"))
+            pred = pair.argmax(1)
+            correct += int((pred == y).sum())
+            total += len(y)
+            tp += int(((pred == 1) & (y == 1)).sum()); fn += int(((pred == 0) & (y == 1)).sum())
+            tn += int(((pred == 0) & (y == 0)).sum()); fp += int(((pred == 1) & (y == 0)).sum())
+    if total == 0:
+        return float("nan"), float("nan"), float("nan")
+    rates = [r for r in (tp / (tp + fn) if tp + fn else None, tn / (tn + fp) if tn + fp else None) if r is not None]
+    return loss_sum / total, correct / total, sum(rates) / len(rates)
+
+
+def train(mix: DataMix, settings: TrainSettings, progress: bool = True, log=None) -> TrainResult:
+    """Train on `mix`'s train split; `log(message)` gets one line per epoch."""
+    if settings.threads:
+        torch.set_num_threads(settings.threads)
+    torch.manual_seed(settings.seed)
+    net = build(settings.architecture)
+    if settings.alexnet_weights:
+        if settings.architecture != "paper":
+            raise ValueError("alexnet_weights: only the `paper` architecture has an AlexNet backbone")
+        load_alexnet_features(net, settings.alexnet_weights)
+        net.freeze_backbone()
+    elif settings.freeze_backbone:
+        net.freeze_backbone()
+    params = [p for p in net.parameters() if p.requires_grad]
+    base_lr = settings.lr if settings.lr is not None else 1.0
+    opt = torch.optim.Adam(params, lr=base_lr, weight_decay=settings.weight_decay)
+    sched = None
+    if settings.lr is None:  # LambdaLR multiplies the base rate (1.0) by the paper's schedule
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_lambda=paper_lr)
+
+    n_train = mix.count("train")
+    steps_per_epoch = max(1, math.ceil(n_train / settings.batch_size))
+    history: list[EpochStats] = []
+    best_loss, best_epoch, best_state, bad_epochs = math.inf, 0, None, 0
+    step, seen, busy_s, stopped_early = 0, 0, 0.0, False
+    bar = _Progress(progress, total=settings.epochs * steps_per_epoch)
+    with bar:
+        for epoch in range(settings.epochs):
+            net.train()
+            t0 = time.perf_counter()
+            loss_sum, correct, count = 0.0, 0, 0
+            for images, bins, labels in mix.batches("train", epoch=epoch, batch_size=settings.batch_size,
+                                                     input_px=net.input_px, augment=settings.augment):
+                x = torch.from_numpy(images)
+                b = torch.from_numpy(bins)
+                y = torch.from_numpy(labels)
+                logits = net.logits(x)
+                loss = masked_loss(logits, b, y)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                if sched is not None:
+                    sched.step()
+                step += 1
+                n = len(y)
+                seen += n
+                loss_sum += loss.item() * n
+                correct += int((executed_pair(logits.detach(), b).argmax(1) == y.long()).sum())
+                count += n
+                bar.advance(f"epoch {epoch + 1}/{settings.epochs} loss {loss_sum / count:.3f}"
+                            + (f" val acc {history[-1].val_acc:.3f}" if history else ""))
+                if settings.max_steps and step >= settings.max_steps:
+                    break
+            train_s = time.perf_counter() - t0
+            busy_s += train_s
+            val_loss, val_acc, val_bal = evaluate(net, mix, settings.batch_size)
+            stats = EpochStats(epoch + 1, step, loss_sum / max(count, 1), correct / max(count, 1),
+                               val_loss, val_acc, val_bal, time.perf_counter() - t0, opt.param_groups[0]["lr"])
+            history.append(stats)
+            if log:
+                log(f"epoch {stats.epoch}: train loss {stats.train_loss:.4f} acc {stats.train_acc:.3f} | "
+                    f"val loss {val_loss:.4f} acc {val_acc:.3f} balanced {val_bal:.3f} | {train_s:.1f}s")
+            if val_loss < best_loss or best_state is None:
+                best_loss, best_epoch, bad_epochs = val_loss, epoch + 1, 0
+                best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
+            else:
+                bad_epochs += 1
+                if bad_epochs >= settings.patience:
+                    stopped_early = True
+                    break
+            if settings.max_steps and step >= settings.max_steps:
+                break
+    net.load_state_dict(best_state)
+    net.eval()
+    return TrainResult(net, history, best_epoch, stopped_early, seen / busy_s if busy_s else 0.0, settings)
+
+
+class _Progress:
+    """A rich progress bar with the running loss and the last validation accuracy (or nothing)."""
+
+    def __init__(self, enabled: bool, total: int):
+        self.enabled = enabled
+        self.total = total
+        self._p = None
+
+    def __enter__(self):
+        if self.enabled:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self._p = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                               TimeRemainingColumn(), transient=False)
+            self._p.__enter__()
+            self._task = self._p.add_task("training", total=self.total)
+        return self
+
+    def advance(self, description: str) -> None:
+        if self._p is not None:
+            self._p.update(self._task, advance=1, description=description)
+
+    def __exit__(self, *exc):
+        if self._p is not None:
+            self._p.__exit__(*exc)
+
+
+def plot_curves(history: list[EpochStats], path: str | Path, title: str = "") -> Path:
+    """A PNG with the train/val loss and accuracy per epoch."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ep = [h.epoch for h in history]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.5))
+    ax1.plot(ep, [h.train_loss for h in history], "o-", label="train")
+    ax1.plot(ep, [h.val_loss for h in history], "o-", label="validation")
+    ax1.set_xlabel("epoch"); ax1.set_ylabel("masked cross-entropy"); ax1.legend()
+    ax2.plot(ep, [h.train_acc for h in history], "o-", label="train")
+    ax2.plot(ep, [h.val_acc for h in history], "o-", label="validation")
+    ax2.plot(ep, [h.val_balanced_acc for h in history], "s--", label="validation (balanced)")
+    ax2.set_xlabel("epoch"); ax2.set_ylabel("accuracy on the executed bin"); ax2.set_ylim(0, 1.02); ax2.legend()
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def history_dicts(history: list[EpochStats]) -> list[dict[str, Any]]:
+    return [asdict(h) for h in history]
+
+
+def settings_dict(settings: TrainSettings) -> dict[str, Any]:
+    d = asdict(settings)
+    d["lr_schedule"] = "constant" if settings.lr is not None else "1e-4 + 9e-4*exp(-step/1000)"
+    d["optimizer"] = "adam"
+    return d

@@ -1,0 +1,111 @@
+"""The networks' shapes and strides, the masked loss's gradient, and AlexNet weights from a file."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from controller.errors import ModelFileError
+from policies.angles import N_BINS
+from policies.fcn.network import FastFCN, PaperFCN, build, load_alexnet_features
+from policies.fcn.train import masked_loss, paper_lr
+
+
+@pytest.fixture(scope="module")
+def paper():
+    torch.manual_seed(0)
+    return PaperFCN().eval()
+
+
+def test_paper_architecture_is_the_papers(paper):
+    convs = [m for m in paper.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert [tuple(c.weight.shape) for c in convs[5:]] == [(4096, 256, 6, 6), (1024, 4096, 1, 1), (2 * N_BINS, 1024, 1, 1)]
+    assert sum(p.numel() for p in paper.parameters()) == 44_454_756
+    with torch.inference_mode():
+        assert paper(torch.zeros(1, 3, 227, 227)).shape == (1, 36, 1, 1)
+        # one more output cell every 32 input pixels: stride 32
+        assert paper(torch.zeros(1, 3, 227 + 32, 227 + 64)).shape == (1, 36, 2, 3)
+
+
+def test_fast_variant_has_stride_32_in_frame_pixels():
+    net = FastFCN().eval()
+    assert net.input_px / 160 * 32 == net.stride_px  # half scale, stride 16: 32 frame pixels
+    with torch.inference_mode():
+        assert net(torch.zeros(2, 3, 80, 80)).shape == (2, 36, 1, 1)
+        assert net(torch.zeros(1, 3, 80 + 16, 80 + 48)).shape == (1, 36, 2, 4)
+    with pytest.raises(ValueError, match="known: paper, fast"):
+        build("resnet")
+
+
+def test_masked_loss_moves_only_the_executed_bin():
+    torch.manual_seed(1)
+    logits = torch.randn(4, N_BINS, 2, requires_grad=True)
+    bins = torch.tensor([0, 5, 17, 5])
+    labels = torch.tensor([1.0, 0.0, 1.0, 1.0])
+    masked_loss(logits, bins, labels).backward()
+    grad = logits.grad
+    for i, k in enumerate(bins.tolist()):
+        others = torch.ones(N_BINS, dtype=torch.bool)
+        others[k] = False
+        assert torch.all(grad[i, others] == 0)
+        assert torch.all(grad[i, k] != 0)
+        # pushing towards the label: the label's logit goes up
+        assert grad[i, k, int(labels[i])] < 0
+
+
+def test_masked_loss_equals_cross_entropy_of_the_pair():
+    logits = torch.tensor([[[0.0, 0.0]] * N_BINS]).repeat(2, 1, 1)
+    logits[0, 3] = torch.tensor([0.0, 2.0])
+    loss = masked_loss(logits, torch.tensor([3, 3]), torch.tensor([1.0, 1.0]))
+    expected = (torch.nn.functional.softplus(torch.tensor(-2.0)) + torch.log(torch.tensor(2.0))) / 2
+    assert torch.isclose(loss, expected)
+
+
+def test_paper_schedule():
+    assert paper_lr(0) == pytest.approx(1e-3)
+    assert paper_lr(1000) == pytest.approx(1e-4 + 9e-4 / 2.718281828, rel=1e-6)
+    assert paper_lr(100_000) == pytest.approx(1e-4)
+
+
+def _torchvision_alexnet_state(seed: int) -> dict[str, torch.Tensor]:
+    """A state dict with torchvision alexnet()'s keys and shapes (classifier included)."""
+    g = torch.Generator().manual_seed(seed)
+    shapes = {
+        "features.0": (64, 3, 11, 11), "features.3": (192, 64, 5, 5), "features.6": (384, 192, 3, 3),
+        "features.8": (256, 384, 3, 3), "features.10": (256, 256, 3, 3),
+        "classifier.1": (8, 16), "classifier.6": (4, 8),   # shrunk: ours never reads the classifier
+    }
+    state = {}
+    for name, shape in shapes.items():
+        state[f"{name}.weight"] = torch.randn(shape, generator=g)
+        state[f"{name}.bias"] = torch.randn(shape[0], generator=g)
+    return state
+
+
+def test_loads_torchvision_alexnet_weights(tmp_path, paper):
+    state = _torchvision_alexnet_state(3)
+    torch.save(state, tmp_path / "alexnet.pth")
+    assert load_alexnet_features(paper, tmp_path / "alexnet.pth") == 10
+    assert torch.equal(paper.features[0].weight, state["features.0.weight"])
+    assert torch.equal(paper.features[10].bias, state["features.10.bias"])
+    from safetensors.torch import save_file
+
+    state2 = _torchvision_alexnet_state(4)
+    save_file(state2, str(tmp_path / "alexnet.safetensors"))
+    load_alexnet_features(paper, tmp_path / "alexnet.safetensors")
+    assert torch.equal(paper.features[3].weight, state2["features.3.weight"])
+
+
+def test_refuses_wrong_alexnet_files(tmp_path, paper):
+    state = _torchvision_alexnet_state(5)
+    state["features.3.weight"] = torch.zeros(10, 64, 5, 5)
+    torch.save(state, tmp_path / "bad.pth")
+    with pytest.raises(ModelFileError, match=r"features\.3\.weight has shape \(10, 64, 5, 5\), expected \(192, 64, 5, 5\)"):
+        load_alexnet_features(paper, tmp_path / "bad.pth")
+    (tmp_path / "junk.pth").write_bytes(b"not a checkpoint")
+    with pytest.raises(ModelFileError, match="not a torchvision AlexNet state dict"):
+        load_alexnet_features(paper, tmp_path / "junk.pth")
+    del state["features.3.weight"]
+    torch.save(state, tmp_path / "missing.pth")
+    with pytest.raises(ModelFileError, match=r"missing features\.3\.weight"):
+        load_alexnet_features(paper, tmp_path / "missing.pth")
