@@ -13,7 +13,24 @@ import time
 from contextlib import contextmanager
 from typing import Any, Callable
 
+import pytest
 import zenoh
+
+
+@pytest.fixture(autouse=True)
+def bus_logging():
+    """Cells on threads log from the runner and from zenoh's threads: give them this test's stderr
+    (a stream an earlier test's capsys closed would make every log call raise) and restore after."""
+    import sys
+
+    import structlog
+
+    from controller import logs
+
+    saved = structlog.get_config()
+    logs.configure("json", "warning", stream=sys.stderr)
+    yield
+    structlog.configure(**saved)
 
 
 def free_port() -> int:

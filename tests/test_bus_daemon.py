@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from tests.bus_support import Collector, endpoint, free_port, plain_session, wait_listening
+from tests.bus_support import Collector, endpoint, free_port, plain_session, wait_listening, bus_logging  # noqa: F401 (autouse)
 
 pytestmark = pytest.mark.zenoh
 

@@ -9,7 +9,7 @@ import json
 
 import pytest
 
-from tests.bus_support import CellThread, Collector, endpoint, free_port, plain_session, query
+from tests.bus_support import CellThread, Collector, endpoint, free_port, plain_session, query, bus_logging  # noqa: F401 (autouse)
 from tests.conftest import scripted_config
 
 pytestmark = pytest.mark.zenoh

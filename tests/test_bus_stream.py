@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import pytest
 
-from tests.bus_support import Collector, endpoint, free_port, plain_session
+from tests.bus_support import Collector, endpoint, free_port, plain_session, bus_logging  # noqa: F401 (autouse)
 from tests.conftest import Trace, scripted_config
 
 pytestmark = pytest.mark.zenoh

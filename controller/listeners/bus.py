@@ -127,11 +127,11 @@ class BusPublisher(CycleListener):
     def _on_cmd(self, query: zenoh.Query) -> None:
         payload = query.payload.to_bytes() if query.payload is not None else None
         body = self.desk.handle(payload)
+        self._reply(query, keys.cmd(self.cell), body)   # first: nothing after this can cost the reply
         if body["ok"]:
             log.info("command", cell=self.cell, command=body["command"], applies=body.get("applies"))
         else:
             log.warning("command refused", cell=self.cell, command=body.get("command"), error=body["error"])
-        self._reply(query, keys.cmd(self.cell), body)
 
     def _on_info(self, query: zenoh.Query) -> None:
         r = self.runner
