@@ -91,9 +91,11 @@ class FcnPolicy(Policy):
 
 def ranked(scores: np.ndarray, u: np.ndarray, v: np.ndarray, obs: Observation, limit: int) -> list[Grasp]:
     """The `limit` best grasps from (18, P) scores at P centres, those outside the bin dropped."""
-    u, v = u.ravel(), v.ravel()
     u0, v0, u1, v1 = obs.bin_region or (0, 0, obs.width, obs.height)
-    inside = (u >= u0) & (u <= u1 - 1) & (v >= v0) & (v <= v1 - 1)
+    # a crop centred between pixels sits half a pixel off the grid: allow it, then clip to the bin
+    inside = (u > u0 - 1) & (u < u1) & (v > v0 - 1) & (v < v1)
+    u, v = np.clip(u.ravel(), u0, u1 - 1), np.clip(v.ravel(), v0, v1 - 1)
+    inside = inside.ravel()
     scores = np.where(inside[None, :], scores, -np.inf)
     flat = scores.ravel()
     limit = min(limit, int(inside.sum()) * N_BINS)

@@ -1,0 +1,83 @@
+"""Model files: safetensors + sidecar round trip, and one-line refusals (exit 2) of bad ones."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from controller.cli import main
+from controller.errors import ModelFileError
+from policies.fcn.model import load_model, make_sidecar, read_sidecar, save_model, weights_path
+from policies.fcn.network import build
+
+
+@pytest.fixture
+def saved(tmp_path):
+    torch.manual_seed(0)
+    net = build("tiny").eval()
+    path = save_model(net, tmp_path / "m", make_sidecar(net, crop_px=160, seed=0, datasets=[]))
+    return net, path
+
+
+def test_round_trip(saved):
+    net, path = saved
+    assert path.name == "m.safetensors" and path.with_suffix(".json").is_file()
+    loaded, side = load_model(path)
+    x = torch.randint(0, 255, (2, 3, 64, 48), dtype=torch.uint8)
+    with torch.inference_mode():
+        assert torch.equal(net.success_map(x), loaded.success_map(x))
+    assert side["architecture"] == "tiny" and side["input"]["crop_px"] == 160
+    assert weights_path("a/b.safetensors").name == "b.safetensors"
+
+
+def _edit(path, **changes):
+    side = path.with_suffix(".json")
+    doc = json.loads(side.read_text())
+    for key, value in changes.items():
+        doc[key] = value
+    side.write_text(json.dumps(doc))
+
+
+@pytest.mark.parametrize("changes, needle", [
+    ({"schema": "graspcell.model/0"}, "schema 'graspcell.model/0', expected 'graspcell.model/1'"),
+    ({"architecture": "vgg"}, "architecture 'vgg'; known: paper, fast, tiny"),
+    ({"angle_bins": {"count": 18, "convention": "k-0.5 centres"}}, "angle bins 'k-0.5 centres' are not this code's"),
+    ({"input": {"crop_px": "big"}}, "input.crop_px must be an integer"),
+    ({"architecture": "fast"}, "a 'fast' model has (32, 3, 5, 5)"),
+])
+def test_wrong_sidecar_is_refused(saved, changes, needle):
+    _, path = saved
+    _edit(path, **changes)
+    with pytest.raises(ModelFileError, match=None) as info:
+        load_model(path)
+    assert needle in str(info.value) and "\n" not in str(info.value)
+
+
+def test_files_that_are_not_models_are_refused(tmp_path, saved):
+    _, path = saved
+    with pytest.raises(ModelFileError, match="no such model file"):
+        read_sidecar(tmp_path / "absent.safetensors")
+    (tmp_path / "x.safetensors").write_bytes(b"\x00" * 64)
+    with pytest.raises(ModelFileError, match="no sidecar x.json"):
+        read_sidecar(tmp_path / "x.safetensors")
+    (tmp_path / "x.json").write_text("{not json")
+    with pytest.raises(ModelFileError, match="not a JSON sidecar"):
+        read_sidecar(tmp_path / "x.safetensors")
+    (tmp_path / "x.json").write_text(path.with_suffix(".json").read_text())
+    with pytest.raises(ModelFileError, match="not a safetensors weights file"):
+        load_model(tmp_path / "x.safetensors")
+
+
+def test_cli_refuses_a_bad_model_in_one_line_exit_2(tmp_path, saved, capsys):
+    _, path = saved
+    _edit(path, schema="something/9")
+    cfg = tmp_path / "cell.toml"
+    cfg.write_text('[world]\ntype = "scripted"\n[gripper]\ntype = "scripted"\n[bus]\nenabled = false\n')
+    code = main(["run", "--config", str(cfg), "--set", "policy.type=fcn", "--set", f"policy.model={path}", "--trials", "1", "--log-level", "error"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and err.count("\n") == 0 and "something/9" in err
+    code = main(["run", "--config", str(cfg), "--set", "policy.type=sampling_cnn", "--trials", "1", "--log-level", "error"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "needs a model file" in err

@@ -1,0 +1,102 @@
+"""The `fcn` and `sampling_cnn` policies on a frame: where their grasps are, how many, how ranked."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from adapters.base import Observation
+from adapters.camera import CameraModel, Intrinsics
+from controller import registry
+from policies import angles
+from policies.fcn.model import make_sidecar, save_model
+from policies.fcn.network import build
+from tests.conftest import scripted_config
+
+BIN = (300, 100, 1000, 600)
+
+
+@pytest.fixture(scope="module")
+def model(tmp_path_factory):
+    torch.manual_seed(0)
+    net = build("fast").eval()
+    return save_model(net, tmp_path_factory.mktemp("m") / "fast", make_sidecar(net, crop_px=160, seed=0))
+
+
+@pytest.fixture
+def frame():
+    rgb = np.random.default_rng(0).integers(0, 255, (720, 1280, 3), dtype=np.uint8)
+    return Observation(rgb, None, CameraModel(Intrinsics.d435()), BIN)
+
+
+def make(kind, model, **extra):
+    cfg = scripted_config(policy={"type": kind, "model": str(model), "threads": 1, **extra})
+    policy = registry.policies.entry(kind).factory_for(None)(cfg)
+    policy.load()
+    return policy
+
+
+def test_fcn_ranks_a_stride_32_grid_over_the_bin(model, frame):
+    policy = make("fcn", model, max_grasps=100_000)
+    probs, us, vs = policy.success_map(frame)
+    assert probs.shape[0] == angles.N_BINS and np.all((probs >= 0) & (probs <= 1))
+    assert np.allclose(np.diff(us), 32, atol=0.6) and np.allclose(np.diff(vs), 32, atol=0.6)
+    # the first cell is the crop whose centre is the bin's corner (half a pixel: even crop side)
+    assert abs(us[0] - BIN[0]) <= 1 and abs(vs[0] - BIN[1]) <= 1
+    grasps = policy.rank(frame)
+    scores = [g.score for g in grasps]
+    assert scores == sorted(scores, reverse=True)
+    assert all(BIN[0] <= g.u <= BIN[2] - 1 and BIN[1] <= g.v <= BIN[3] - 1 for g in grasps)
+    assert {angles.angle_to_bin(g.angle) for g in grasps} == set(range(18))
+    assert all(np.isclose(g.angle, angles.bin_to_angle(angles.angle_to_bin(g.angle))) for g in grasps)
+    cells = len({(round(g.u), round(g.v)) for g in grasps})
+    assert len(grasps) == cells * 18 and 20 * 14 <= cells <= 23 * 17   # a 700 x 500 bin at 32 px
+    assert max(scores) <= float(probs.max())
+
+
+def test_fcn_returns_at_most_max_grasps_and_the_best_first(model, frame):
+    policy = make("fcn", model, max_grasps=7)
+    grasps = policy.plan(frame).grasps
+    assert len(grasps) == 7
+    full = make("fcn", model, max_grasps=100_000).rank(frame)
+    assert [g.score for g in grasps] == [g.score for g in full[:7]]
+
+
+def test_sampling_cnn_matches_the_fcn_density_and_is_seeded(model, frame):
+    fcn = make("fcn", model)
+    probs, _, _ = fcn.success_map(frame)
+    a = make("sampling_cnn", model, seed=4, max_grasps=100_000)
+    n = a.density_samples(frame)
+    assert n == probs.shape[1] * probs.shape[2]
+    grasps = a.rank(frame)
+    assert len(grasps) == n * 18
+    assert all(BIN[0] <= g.u <= BIN[2] - 1 and BIN[1] <= g.v <= BIN[3] - 1 for g in grasps)
+    b = make("sampling_cnn", model, seed=4, samples=50, max_grasps=10)
+    c = make("sampling_cnn", model, seed=4, samples=50, max_grasps=10)
+    assert b.rank(frame) == c.rank(frame)
+
+
+def test_sampling_scores_a_crop_as_the_network_does(model, frame):
+    """The head evaluated as linear layers equals the conv head on one crop."""
+    policy = make("sampling_cnn", model)
+    crops = policy.crops(frame, np.array([500.0, 640.0]), np.array([300.0, 360.0]))
+    with torch.inference_mode():
+        direct = policy.net.success_map(torch.from_numpy(np.ascontiguousarray(crops)))[:, :, 0, 0].numpy()
+    assert np.allclose(policy.score(crops), direct, atol=1e-5)
+
+
+def test_choosing_heuristic_or_validating_fcn_never_imports_torch():
+    code = (
+        "import sys\n"
+        "from controller.config import build_config\n"
+        "from controller import registry\n"
+        "cfg = build_config({'policy': {'type': 'fcn', 'model': 'x.safetensors'}}, '<t>')\n"
+        "cfg = build_config({'policy': {'type': 'heuristic'}}, '<t>')\n"
+        "registry.policies.entry('heuristic').factory_for(None)(cfg)\n"
+        "assert 'torch' not in sys.modules, 'torch imported'\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
