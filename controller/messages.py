@@ -110,7 +110,12 @@ def missing_fields(message: Mapping[str, Any]) -> list[str]:
 
 def _plain(value: Any) -> Any:
     """JSON-ready copy: numpy scalars and arrays to Python, enums to their value, NaN/inf to None."""
-    if isinstance(value, Mapping):
+    kind = type(value)
+    if kind is str or kind is int or kind is bool or value is None:   # the common case, without ABC checks
+        return value
+    if kind is float:
+        return value if math.isfinite(value) else None
+    if kind is dict or isinstance(value, Mapping):
         return {str(k): _plain(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [_plain(v) for v in value]
