@@ -207,6 +207,11 @@ class BusSession:
     def token(self, key: str) -> None:
         self._keep(self.session.liveliness().declare_token(key))
 
+    def alive(self, cell: str, timeout_s: float = 1.0) -> bool:
+        """Whether a liveliness token `graspcell/<cell>/alive` is on the bus now."""
+        replies = self.session.liveliness().get(keys.alive(cell), timeout=timeout_s)
+        return any(r.ok is not None for r in replies)
+
     def connected(self) -> bool:
         info = self.session.info
         return bool(info.peers_zid() or info.routers_zid())

@@ -274,3 +274,17 @@ def test_a_second_cell_on_a_taken_port_falls_back_to_the_first_as_its_hub():
         sub.undeclare()
         stop(session, second, "spoke")
         stop(session, first, "hub")
+
+
+def test_a_second_cell_with_the_same_id_is_warned_about():
+    from structlog.testing import capture_logs
+
+    port = free_port()
+    first = CellThread(live_config("twin", port), forever=True).start(listening_on=port)
+    with plain_session(connect=[endpoint(port)], mode="client") as session:
+        query(session, "graspcell/twin/info")  # the first is up and declared
+        with capture_logs() as logs:
+            second = CellThread(live_config("twin", port, listen=False, task={"num_objects": 1, "attempts": 1}))
+            second.start().join()
+        assert any("already on the bus" in e["event"] for e in logs), logs
+        stop(session, first, "twin")

@@ -67,6 +67,10 @@ class BusPublisher(CycleListener):
         self.bus.queryable(keys.cmd(c), self._on_cmd)
         self.bus.queryable(keys.info(c), self._on_info)
         self.bus.queryable(keys.status(c), self._on_status_query)
+        if self.bus.connected() and self.bus.alive(c, timeout_s=0.3):
+            # two cells with one id would answer each other's commands and interleave their seqs
+            log.warning("another cell with this id is already on the bus; give each cell its own [cell] id",
+                        cell=c)
         self.bus.token(keys.alive(c))   # last: once it is seen, the queryables are there too
         if self.bus_cfg.match_wait_s > 0 and self.bus.connected():
             matched = self.bus.wait_matched(self._pubs[keys.state(c)], self.bus_cfg.match_wait_s)
