@@ -26,19 +26,12 @@ log = structlog.get_logger("graspcell.train")
 
 
 def open_datasets(specs: list[str], val_split: float, seed: int):
-    """The mix, after the dataset module's own validation where it exists."""
+    """The mix, each dataset's info.json first checked by the dataset module (format, keys, counts)."""
+    from controller import dataset
     from policies.fcn.data import DataMix, parse_data_arg
 
-    try:
-        from controller import dataset as dataset_module
-    except ImportError:
-        dataset_module = None
-    validate = getattr(dataset_module, "validate", None) if dataset_module else None
-    if callable(validate):
-        for spec in specs:
-            path, _ = parse_data_arg(spec)
-            if (path / "info.json").is_file():
-                validate(path)
+    for spec in specs:
+        dataset.read_info(parse_data_arg(spec)[0])
     return DataMix.open(specs, val_split=val_split, seed=seed)
 
 

@@ -1,0 +1,97 @@
+"""Training throughput (samples/s) and peak memory on a 5K-attempt dataset, shards streamed.
+
+    nice -n 10 .venv/bin/python benchmarks/train_speed.py [--data DIR] [--attempts 5000] [--steps 30]
+
+Without `--data`, a graspcell.dataset/1 directory of `--attempts` synthetic attempts with 160 px crops
+(the collection's crop size at 1280x720) is written first, in a child process so that its memory does
+not count. Then the `fast` network (and the `paper` one for `--paper-steps` steps) trains with the
+default settings (batch 128, augmentation on, the paper's Adam schedule) for `--steps` optimiser
+steps. Reported: samples/s of the training loop (data decoding and augmentation included), the
+index pass's time, and the process's peak resident memory (target < 4 GiB). torch threads = cores.
+Writes benchmarks/results/train_speed.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def write_synthetic(path: Path, attempts: int, seed: int) -> None:
+    # the tests' dataset writer (exactly the collection layout); a child process keeps its memory apart
+    code = (f"import sys; sys.path.insert(0, {str(ROOT)!r}); from pathlib import Path; "
+            f"from tests.fcn_data import write_dataset; "
+            f"write_dataset(Path({str(path)!r}), {attempts}, crop_px=160, seed={seed}, shard_rows=500)")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def peak_rss_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux: KiB
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", help="an existing dataset (default: write a synthetic one)")
+    ap.add_argument("--attempts", type=int, default=5000)
+    ap.add_argument("--steps", type=int, default=30)
+    ap.add_argument("--paper-steps", type=int, default=3, help="0: skip the paper network")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+
+    import torch
+
+    from policies.fcn.data import DataMix
+    from policies.fcn.train import TrainSettings, train
+
+    threads = os.cpu_count() or 1
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(args.data) if args.data else Path(tmp) / "synthetic-5k"
+        if not args.data:
+            t0 = time.perf_counter()
+            write_synthetic(data, args.attempts, args.seed)
+            print(f"wrote {args.attempts} synthetic attempts in {time.perf_counter() - t0:.1f} s", flush=True)
+        size_mib = sum(p.stat().st_size for p in data.rglob("*.parquet")) / 2**20
+        rss_start = peak_rss_mib()
+        t0 = time.perf_counter()
+        mix = DataMix.open([str(data)], val_split=0.1, seed=args.seed)
+        index_s = time.perf_counter() - t0
+        runs = {}
+        for arch, steps in (("fast", args.steps), ("paper", args.paper_steps)):
+            if steps <= 0:
+                continue
+            settings = TrainSettings(architecture=arch, epochs=1, max_steps=steps, seed=args.seed, threads=threads)
+            t0 = time.perf_counter()
+            result = train(mix, settings, progress=False)
+            runs[arch] = {"steps": steps, "batch": settings.batch_size, "samples_per_s": round(result.samples_per_s, 1),
+                          "wall_s_incl_validation": round(time.perf_counter() - t0, 1),
+                          "peak_rss_mib_after": round(peak_rss_mib(), 1)}
+            print(f"{arch}: {runs[arch]['samples_per_s']} samples/s over {steps} steps of 128; "
+                  f"peak RSS so far {runs[arch]['peak_rss_mib_after']:.0f} MiB", flush=True)
+    out = {
+        "benchmark": "train_speed", "attempts": mix.count("train") + mix.count("val"), "crop_px": mix.crop_px,
+        "shards_mib": round(size_mib, 1), "index_pass_s": round(index_s, 2),
+        "peak_rss_mib_before_training": round(rss_start, 1), "runs": runs,
+        "peak_rss_mib": round(peak_rss_mib(), 1), "under_4_gib": peak_rss_mib() < 4096,
+        "torch": torch.__version__, "threads": threads, "cpus": os.cpu_count(), "python": platform.python_version(),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
+    }
+    path = ROOT / "benchmarks" / "results" / "train_speed.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=2) + "\n")
+    print(json.dumps(out, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
