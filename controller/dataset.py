@@ -244,10 +244,11 @@ class DatasetWriter:
         self.info["seeds"].append(entry)
 
     def note_frame(self, width: int, height: int, crop_px: int) -> None:
-        if self.info.get("image") is None:
-            self.info["image"] = {"width": int(width), "height": int(height)}
-        if self.info.get("crop_px") is None:
-            self.info["crop_px"] = int(crop_px)
+        """The frame size and crop side of the first attempt, written to info.json at once."""
+        if self.info.get("image") is None or self.info.get("crop_px") is None:
+            self.info["image"] = self.info.get("image") or {"width": int(width), "height": int(height)}
+            self.info["crop_px"] = self.info.get("crop_px") or int(crop_px)
+            self._guard(self._write_info)
 
     def append(self, row: dict[str, Any]) -> int:
         return self.append_many([row])[0]
