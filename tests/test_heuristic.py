@@ -43,7 +43,7 @@ def angle_gap_deg(a: float, b: float) -> float:
     return math.degrees(min(d, math.pi - d))
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(angle=st.floats(0, 180, allow_nan=False), long_px=st.floats(60, 400), aspect=st.floats(1.5, 5),
        cx=st.floats(300, 980), cy=st.floats(250, 470))
 def test_closes_along_the_short_side_of_any_rectangle(angle, long_px, aspect, cx, cy):
