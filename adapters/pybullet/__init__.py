@@ -1,0 +1,2 @@
+"""The simulated cell on pybullet: world, grippers, object sets. The only package that imports pybullet
+(its `config` module does not, so loading a config never needs the simulator)."""

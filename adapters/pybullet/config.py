@@ -1,0 +1,60 @@
+"""The `[world] type = "pybullet"` section: the physics and motion parameters of the simulated cell.
+
+Importing this module never imports pybullet. Every physical constant that calibration tunes lives
+here, so a tuned value is recorded with the resolved config of every result it produced.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from adapters.config import StrictModel
+
+
+class PybulletWorldConfig(StrictModel):
+    type: Literal["pybullet"] = "pybullet"
+    time_step_s: float = Field(default=1 / 240, gt=0, le=0.01)
+    """Physics step; the soft finger springs are stable at 1/240 s."""
+    solver_iterations: int = Field(default=20, ge=5, le=200)
+    """Constraint solver iterations; with friction anchors 10-20 hold grasps (notes/sim.md)."""
+    object_friction: float = Field(default=0.8, gt=0, le=2)
+    """Lateral friction of rigid objects (toys carry their own, see the catalogue)."""
+    finger_friction: float = Field(default=1.0, gt=0, le=2)
+    """Lateral friction of the finger pads (rigid aluminium pads and silicone soft fingers alike)."""
+    soft_finger_friction: float = Field(default=1.2, gt=0, le=2)
+    """Lateral friction of the soft fingers' silicone skin."""
+    bin_friction: float = Field(default=0.5, gt=0, le=2)
+    collision_force_n: float = Field(default=25.0, gt=0, le=500)
+    """Vertical force on the tool during the descent that stops it: the emergency stop."""
+    insertion_m: float = Field(default=0.035, ge=0, le=0.15)
+    """How far below the seen top surface the fingertips descend (floored just above the bin floor)."""
+    floor_clearance_m: float = Field(default=0.008, ge=0.001, le=0.05)
+    """Fingertips stop this far above the bin floor."""
+    tool_speed_m_s: float = Field(default=0.25, gt=0, le=1.5)
+    """Tool speed limit (UR5-like; the paper's cell moved at about 0.2 m/s)."""
+    tool_accel_m_s2: float = Field(default=0.8, gt=0, le=5)
+    """Tool acceleration limit."""
+    descent_speed_m_s: float = Field(default=0.1, gt=0, le=0.5)
+    """Speed of the guarded descent (the stepped part of the approach)."""
+    lift_m: float = Field(default=0.12, gt=0, le=0.5)
+    """Stepped lift above the grasp before the (closed-form) return home."""
+    hold_s: float = Field(default=0.25, ge=0, le=3)
+    """Stepped hold after the lift: what is badly held slips out here."""
+    grip_dwell_s: float = Field(default=1.0, ge=0, le=5)
+    """Time the gripper waits after its fingers stall before it reports (counted in t_e, not stepped:
+    nothing moves then)."""
+    home_height_m: float = Field(default=0.45, gt=0.2, le=1.0)
+    """Height of the fingertips at the home pose above the table."""
+    drop_height_m: float = Field(default=0.12, gt=0, le=0.6)
+    """Height above the bin floor from which a new pile is dropped (plus the stack of those below)."""
+    settle_s: float = Field(default=1.2, gt=0, le=10)
+    """Longest simulated time a dropped pile is given to come to rest."""
+    verify_px: int = Field(default=128, ge=32, le=512)
+    """Side of the verify frame (a camera under the home pose looking up at the fingers)."""
+    verify_view_m: float = Field(default=0.12, gt=0.05, le=0.5)
+    """Side of the region the verify frame covers at the fingertips' height."""
+    renderer: Literal["tiny", "egl"] = "tiny"
+    """TinyRenderer (CPU, always there) or the EGL plugin (software Mesa without a GPU)."""
+    shadows: bool = False

@@ -1,0 +1,169 @@
+"""RG6, Omni2 and Omni4 on the simulated cell: one RG6-like body each, built from gripper_urdf.
+
+The jaws are prismatic joints driven by velocity motors whose force limit is the grip force: a jaw
+that meets resistance stalls at that force, as the RG6's force-limited close does. The soft fingers
+are passive chains: each joint is a spring-damper applied as a torque every step (the joint motor is
+switched off first), and the distal joints are geared to the root joint with a negative ratio so a
+finger pushed outwards at its middle curls its tip inwards (the Fin Ray effect).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+import pybullet as p
+
+from adapters.base import Grip, Gripper
+from adapters.gripper_config import PROFILES
+from adapters.pybullet.gripper_urdf import SEGMENTS, geometry, urdf
+from controller.errors import ConfigError
+
+CLOSE_SPEED_M_S = 0.12     # per jaw (RG6: about 0.1-0.15 m/s)
+OPEN_FORCE_N = 80.0
+MAX_CLOSE_S = 1.2
+STALL_STEPS = 12
+# Springs of the soft fingers, N m / rad and N m s / rad. The root carries the load; the distal
+# joints follow it through the gear constraints (CURL is their ratio to the root).
+ROOT_K, DISTAL_K, JOINT_D = 4.0, 1.5, 0.002
+CURL = 0.6
+
+
+class PybulletGripper(Gripper):
+    def __init__(self, cfg, world, name: str):
+        if name not in PROFILES:
+            raise ConfigError(f"gripper.type: '{name}' has no pybullet model; allowed: {', '.join(PROFILES)}")
+        self.profile = PROFILES[name]
+        self.geom = geometry(self.profile)
+        self.world = world
+        self.wcfg = cfg.world
+        self.body: int | None = None
+        self.client: int | None = None
+        self.jaws: list[int] = []
+        self.roots: list[int] = []       # root joint of each soft finger
+        self.distal: list[int] = []      # the other soft joints
+        self._force = self.profile.default_force_n
+        self._closed = False
+
+    @property
+    def finger_len(self) -> float:
+        return self.geom.finger_len
+
+    # ------------------------------------------------------------ building (called by the world)
+    def build(self, client: int, park) -> int:
+        """Load this configuration's body on `client` at pose `park`; returns its id."""
+        fd, path = tempfile.mkstemp(suffix=".urdf", prefix=f"graspcell_{self.name}_")
+        with os.fdopen(fd, "w") as fh:
+            fh.write(urdf(self.profile))
+        try:
+            body = p.loadURDF(path, park[0], park[1], flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=client)
+        finally:
+            os.unlink(path)
+        if self.profile.soft:
+            self._gear(client, body, _joint_names(client, body))
+        return body
+
+    def attach(self, client: int, body: int) -> None:
+        """Bind to a body built by `build` (possibly by another instance of the same configuration)."""
+        self.client, self.body = client, body
+        names = _joint_names(client, body)
+        self.jaws = [names["jaw_l"], names["jaw_r"]]
+        self.roots = [j for n, j in names.items() if n.endswith("_0") and n.startswith("f")]
+        self.distal = [j for n, j in names.items() if n.startswith("f") and not n.endswith("_0")]
+        friction = self.wcfg.soft_finger_friction if self.profile.soft else self.wcfg.finger_friction
+        for link in range(-1, len(names)):
+            p.changeDynamics(body, link, lateralFriction=friction, frictionAnchor=1, physicsClientId=client)
+        if self.profile.soft:
+            p.setJointMotorControlArray(body, self.roots + self.distal, p.VELOCITY_CONTROL,
+                                        forces=[0.0] * (len(self.roots) + len(self.distal)), physicsClientId=client)
+        self.reset()
+
+    def _gear(self, client: int, body: int, names: dict[str, int]) -> None:
+        # want q_child = -CURL * q_root; pybullet's gear holds q_a = -ratio * q_b (a: root, b: child)
+        for name, root in names.items():
+            if not (name.startswith("f") and name.endswith("_0")):
+                continue
+            stem = name[:-2]
+            for k in range(1, SEGMENTS):
+                child = names[f"{stem}_{k}"]
+                c = p.createConstraint(body, root, body, child, p.JOINT_GEAR, [0, 1, 0], [0, 0, 0], [0, 0, 0],
+                                       physicsClientId=client)
+                p.changeConstraint(c, gearRatio=1.0 / CURL, maxForce=3.0, erp=0.2, physicsClientId=client)
+
+    def reset(self) -> None:
+        """Fingers straight and fully open, at once (free space: nothing to simulate)."""
+        c, b = self.client, self.body
+        for j in self.jaws + self.roots + self.distal:
+            p.resetJointState(b, j, 0.0, 0.0, physicsClientId=c)
+        self._drive(-CLOSE_SPEED_M_S, OPEN_FORCE_N)
+        self._closed = False
+
+    def _drive(self, speed: float, force: float) -> None:
+        p.setJointMotorControlArray(self.body, self.jaws, p.VELOCITY_CONTROL, targetVelocities=[speed] * 2,
+                                    forces=[force] * 2, physicsClientId=self.client)
+
+    def pre_step(self) -> None:
+        """Spring-damper torques of the passive soft joints; call before every physics step."""
+        if not self.profile.soft:
+            return
+        joints = self.roots + self.distal
+        states = p.getJointStates(self.body, joints, physicsClientId=self.client)
+        n = len(self.roots)
+        torques = [-(ROOT_K if i < n else DISTAL_K) * q - JOINT_D * qd for i, (q, qd, *_) in enumerate(states)]
+        p.setJointMotorControlArray(self.body, joints, p.TORQUE_CONTROL, forces=torques, physicsClientId=self.client)
+
+    # ------------------------------------------------------------ Gripper
+    def grip(self, force_n: float) -> Grip:
+        self._force = force_n
+        self._drive(CLOSE_SPEED_M_S, force_n)
+        self._closed = True
+        dt = self.wcfg.time_step_s
+        steps = 0
+        widths = [self.width()]
+        while steps * dt < MAX_CLOSE_S:
+            self.world.step(1)
+            steps += 1
+            widths.append(self.width())
+            if widths[-1] <= self.profile.min_width_m + 1e-4:
+                break
+            # stalled: the opening changed by less than a millimetre over the last STALL_STEPS steps
+            if steps > 2 * STALL_STEPS and widths[-STALL_STEPS - 1] - widths[-1] < 0.001:
+                break
+        return Grip(self.width(), steps * dt + self.wcfg.grip_dwell_s, self.has_object())
+
+    def release(self) -> float:
+        self.world.release_held()
+        return self.width()
+
+    def width(self) -> float:
+        states = p.getJointStates(self.body, self.jaws, physicsClientId=self.client)
+        return max(self.profile.min_width_m, self.profile.stroke_m - sum(q for q, *_ in states))
+
+    def has_object(self) -> bool:
+        return self._closed and self.width() > self.profile.min_width_m + 0.002
+
+    def bending(self) -> list[float]:
+        """Root joint angle of each soft finger, radians (positive: bent outwards); [] for rigid."""
+        if not self.roots:
+            return []
+        return [q for q, *_ in p.getJointStates(self.body, self.roots, physicsClientId=self.client)]
+
+    def tip_deflection(self) -> float:
+        """Largest absolute soft joint angle, radians."""
+        joints = self.roots + self.distal
+        if not joints:
+            return 0.0
+        return max(abs(q) for q, *_ in p.getJointStates(self.body, joints, physicsClientId=self.client))
+
+    def open_jaws(self) -> None:
+        self._drive(-CLOSE_SPEED_M_S, OPEN_FORCE_N)
+        self._closed = False
+
+
+def _joint_names(client: int, body: int) -> dict[str, int]:
+    return {p.getJointInfo(body, j, physicsClientId=client)[1].decode(): j
+            for j in range(p.getNumJoints(body, physicsClientId=client))}
+
+
+def make_gripper(cfg, world, name: str) -> PybulletGripper:
+    return PybulletGripper(cfg, world, name)

@@ -1,0 +1,75 @@
+"""Rendering the overhead RGB-D frame and the small verify frame.
+
+The overhead frame's projection is built from the D435 intrinsics scaled to [camera] width/height,
+so pixels map to the table through the same CameraModel the policies use. Depth is converted from
+the OpenGL buffer to metres along the optical axis.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pybullet as p
+
+from adapters.camera import CameraModel
+
+NEAR_M, FAR_M = 0.1, 3.0
+VERIFY_DISTANCE_M = 0.35
+
+
+class Renderer:
+    def __init__(self, client: int, kind: str = "tiny", shadows: bool = False):
+        self.client = client
+        self.shadows = int(shadows)
+        self.renderer = p.ER_TINY_RENDERER
+        if kind == "egl":
+            import pkgutil
+
+            egl = pkgutil.get_loader("eglRenderer")
+            plugin = p.loadPlugin(egl.get_filename() if egl else "", "_eglRendererPlugin", physicsClientId=client)
+            if plugin < 0:
+                raise RuntimeError("the EGL renderer plugin did not load; use world.renderer = \"tiny\"")
+            self.renderer = p.ER_BULLET_HARDWARE_OPENGL
+
+    def _render(self, w: int, h: int, view, proj) -> tuple[np.ndarray, np.ndarray]:
+        _, _, rgba, depth, _ = p.getCameraImage(w, h, view, proj, renderer=self.renderer, shadow=self.shadows,
+                                                flags=p.ER_NO_SEGMENTATION_MASK, physicsClientId=self.client)
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3]
+        return rgb, np.asarray(depth, dtype=np.float32).reshape(h, w)
+
+    def overhead(self, camera: CameraModel) -> tuple[np.ndarray, np.ndarray]:
+        k = camera.intrinsics
+        pose = camera.pose
+        eye = pose[:3, 3]
+        view = p.computeViewMatrix(eye.tolist(), (eye + pose[:3, 2]).tolist(), (-pose[:3, 1]).tolist())
+        vfov = math.degrees(2 * math.atan(k.height / 2 / k.fy))
+        aspect = (k.width * k.fy) / (k.height * k.fx)
+        proj = p.computeProjectionMatrixFOV(vfov, aspect, NEAR_M, FAR_M)
+        rgb, buf = self._render(k.width, k.height, view, proj)
+        depth = FAR_M * NEAR_M / (FAR_M - (FAR_M - NEAR_M) * buf)
+        return rgb, depth.astype(np.float32)
+
+    def upward(self, tip, yaw: float, px: int, view_m: float, below_m: float, scan_px: int = 48) -> np.ndarray:
+        """Depth-coded grey frame of the fingertip region seen from below (near: dark, nothing:
+        white), an orthographic depth scan from `below_m` under the tips to 0.2 m above them.
+        Depth, not colour, so a white ball shows as well as a dark one (a D435 gives both). Rays,
+        not TinyRenderer: a small upward render sometimes never returned (seen in 1 of ~10 frames)."""
+        x, y, z = tip
+        c, s = math.cos(yaw), math.sin(yaw)
+        n = min(px, scan_px)   # scanned at 2.5 mm and enlarged: a coarser sensor, same millimetres
+        grid = (np.arange(n) + 0.5) / n * view_m - view_m / 2
+        a, b = np.meshgrid(grid, grid)              # a: along the closing direction, b: across
+        xs, ys = x + a * c - b * s, y + a * s + b * c
+        lo, hi = z - below_m, z + 0.2
+        starts = np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, lo)], axis=1)
+        ends = starts.copy()
+        ends[:, 2] = hi
+        out = np.empty(xs.size)
+        step = 8000   # rayTestBatch takes at most a little over 16k rays per call
+        for i in range(0, len(starts), step):
+            hits = p.rayTestBatch(starts[i:i + step].tolist(), ends[i:i + step].tolist(), physicsClientId=self.client)
+            out[i:i + step] = [h[2] if h[0] >= 0 else 1.0 for h in hits]
+        frame = np.clip(255.0 * out, 0, 255).astype(np.uint8).reshape(n, n)
+        idx = (np.arange(px) * n) // px
+        return frame[np.ix_(idx, idx)]

@@ -1,0 +1,406 @@
+"""The simulated cell: table, white pick bin, blue place bin, overhead D435-like camera, a floating
+tool that carries the mounted gripper, and a seeded pile of objects.
+
+Only contact phases are stepped through physics: the guarded descent from just above what lies under
+the fingers, the close, the lift and the hold. Free-space moves (home -> above the grasp, back home,
+to the place bin) are timed in closed form under the tool's speed and acceleration limits and done
+by setting poses, so t_e is simulated time of the whole motion while the cost is that of contact.
+
+    world = PybulletWorld(cfg); world.open(); world.mount(gripper); world.new_scene(seed=3)
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from typing import Any
+
+import numpy as np
+import pybullet as p
+
+from adapters.base import Gripper, Motion, Observation, ToolTarget, World
+from adapters.camera import CameraModel, Intrinsics, overhead_pose
+from adapters.pybullet import bodies
+from adapters.pybullet.motion import move_time, trapezoid
+from adapters.pybullet.objects import ObjectSpec, resolve_set
+from adapters.pybullet.render import Renderer
+from controller.errors import AdapterError
+
+HOME_XY = (0.0, -0.42)            # beside the pick bin and the table, out of the camera's view
+PARK = ((3.0, 3.0, 2.0), (0, 0, 0, 1))  # where unmounted grippers wait
+TOOL_MAX_FORCE_N = 400.0           # the arm's constraint on the flange
+START_ABOVE_M = 0.015              # the stepped descent starts this far above what the fingers meet
+
+
+class PybulletWorld(World):
+    backend = "pybullet"
+
+    def __init__(self, cfg):
+        self.cfg = cfg
+        self.wcfg = cfg.world
+        self.specs: list[ObjectSpec] = resolve_set(cfg.task.objects)  # a bad path fails here, before pybullet
+        self.num_objects = cfg.task.num_objects
+        k = Intrinsics.d435().scaled(cfg.camera.width, cfg.camera.height)
+        self.camera = CameraModel(k, overhead_pose(cfg.camera.height_m))
+        self.client: int | None = None
+        self.gripper: Gripper | None = None
+        self._bodies: dict[str, int] = {}       # gripper name -> body, built once, parked when not mounted
+        self._tool: int | None = None           # the constraint that carries the mounted gripper
+        self.objects: dict[int, ObjectSpec] = {}
+        self._rng = random.Random(0)
+        self._frame = 0
+        self._tool_pos = (HOME_XY[0], HOME_XY[1], self.wcfg.home_height_m)
+        self._yaw = 0.0
+        self._truth: dict[str, Any] = {}
+        self._left_workspace: list[str] = []
+        self.steps = 0
+
+    # ------------------------------------------------------------ lifecycle
+    def open(self) -> None:
+        if self.client is not None:
+            return
+        w = self.wcfg
+        self.client = p.connect(p.DIRECT)
+        c = self.client
+        self.renderer = Renderer(c, w.renderer, w.shadows)   # EGL must load before any body exists
+        p.setGravity(0, 0, -9.81, physicsClientId=c)
+        p.setPhysicsEngineParameter(fixedTimeStep=w.time_step_s, numSolverIterations=w.solver_iterations,
+                                    deterministicOverlappingPairs=1, physicsClientId=c)
+        bodies.build_table(c)
+        self.pick_bin = bodies.build_bin(c, (0.0, 0.0), (0.97, 0.97, 0.97), w.bin_friction)
+        self.place_bin = bodies.build_bin(c, bodies.PLACE_BIN_XY, (0.15, 0.3, 0.85), w.bin_friction)
+        self.factory = bodies.BodyFactory(c, w.object_friction)
+
+    def close(self) -> None:
+        if self.client is not None:
+            p.disconnect(self.client)
+            self.client = None
+            self._bodies.clear()
+            self.objects.clear()
+
+    # ------------------------------------------------------------ the tool
+    def mount(self, gripper: Gripper) -> None:
+        if self.client is None:
+            self.open()
+        if self.gripper is not None and self.gripper.body is not None:
+            self._park(self.gripper.body)
+        name = gripper.name
+        if name not in self._bodies:
+            self._bodies[name] = gripper.build(self.client, PARK)
+        gripper.attach(self.client, self._bodies[name])
+        self.gripper = gripper
+        if self._tool is not None:
+            p.removeConstraint(self._tool, physicsClientId=self.client)
+        pos, orn = self._palm_pose(self._tool_pos, self._yaw)
+        self._tool = p.createConstraint(gripper.body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0], pos, orn,
+                                        physicsClientId=self.client)
+        p.changeConstraint(self._tool, pos, orn, maxForce=TOOL_MAX_FORCE_N, physicsClientId=self.client)
+        self._teleport(self._tool_pos, self._yaw)
+
+    def _park(self, body: int) -> None:
+        p.resetBasePositionAndOrientation(body, *PARK, physicsClientId=self.client)
+        p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
+        if self._tool is not None:
+            p.removeConstraint(self._tool, physicsClientId=self.client)
+            self._tool = None
+        # a parked body has no constraint: take it out of the dynamics by pinning it
+        p.changeDynamics(body, -1, mass=0, physicsClientId=self.client)
+
+    def _palm_pose(self, tip_pos, yaw):
+        """Palm pose for fingertips at `tip_pos` with jaws closing along table yaw `yaw`."""
+        x, y, z = tip_pos
+        return (x, y, z + self.gripper.finger_len), bodies.yaw_quaternion(yaw)
+
+    def _drive(self, tip_pos, yaw=None) -> None:
+        yaw = self._yaw if yaw is None else yaw
+        pos, orn = self._palm_pose(tip_pos, yaw)
+        p.changeConstraint(self._tool, pos, orn, maxForce=TOOL_MAX_FORCE_N, physicsClientId=self.client)
+        self._tool_pos, self._yaw = tuple(tip_pos), yaw
+
+    def _teleport(self, tip_pos, yaw) -> None:
+        body = self.gripper.body
+        p.changeDynamics(body, -1, mass=0.8, physicsClientId=self.client)
+        pos, orn = self._palm_pose(tip_pos, yaw)
+        p.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=self.client)
+        p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
+        self._drive(tip_pos, yaw)
+
+    def step(self, n: int = 1) -> None:
+        g, c = self.gripper, self.client
+        for _ in range(n):
+            if g is not None:
+                g.pre_step()
+            p.stepSimulation(physicsClientId=c)
+        self.steps += n
+
+    def _home_tip(self) -> tuple[float, float, float]:
+        return (HOME_XY[0], HOME_XY[1], self.wcfg.home_height_m)
+
+    def _free_move(self, to) -> float:
+        return move_time(self._tool_pos, to, self.wcfg.tool_speed_m_s, self.wcfg.tool_accel_m_s2)
+
+    # ------------------------------------------------------------ scenes
+    def new_scene(self, seed: int) -> int:
+        self._clear_objects()
+        self._rng = random.Random(seed)
+        rng = self._rng
+        pool = list(self.specs)
+        if len(pool) >= self.num_objects:
+            chosen = rng.sample(pool, self.num_objects)
+        else:
+            chosen = [rng.choice(pool) for _ in range(self.num_objects)]
+        ix, iy = bodies.BIN_INNER[0] / 2 - 0.06, bodies.BIN_INNER[1] / 2 - 0.06
+        z = self.wcfg.drop_height_m
+        for spec in chosen:
+            pos = (rng.uniform(-ix, ix), rng.uniform(-iy, iy), z)
+            orn = p.getQuaternionFromEuler([rng.uniform(0, 2 * math.pi) for _ in range(3)])
+            body = self.factory.create(spec, pos, orn)
+            self.objects[body] = spec
+            z += 2 * max(spec.half_extents()) + 0.01
+        self._settle(self.wcfg.settle_s + 0.1 * len(chosen))
+        self._left_workspace = []
+        self._sweep()
+        self._truth = {}
+        return self.objects_left()
+
+    def _clear_objects(self) -> None:
+        for body in list(self.objects):
+            p.removeBody(body, physicsClientId=self.client)
+        self.objects.clear()
+
+    def _settle(self, max_s: float) -> float:
+        """Step until every object is at rest (or `max_s`); returns the simulated time."""
+        dt, t = self.wcfg.time_step_s, 0.0
+        while t < max_s:
+            self.step(12)
+            t += 12 * dt
+            if all(np.linalg.norm(p.getBaseVelocity(b, physicsClientId=self.client)[0]) < 0.01
+                   for b in self.objects):
+                break
+        return t
+
+    def _in_bin(self, body: int) -> bool:
+        (x, y, z), _ = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
+        ix, iy = bodies.BIN_INNER[0] / 2 + 0.01, bodies.BIN_INNER[1] / 2 + 0.01
+        return abs(x) <= ix and abs(y) <= iy and -0.02 < z < 0.5
+
+    def _sweep(self) -> None:
+        """Notice objects that left the workspace (fell out of the bin): they are removed."""
+        for body in list(self.objects):
+            (x, y, z), _ = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
+            held = body in self._held()
+            if not held and not self._in_bin(body) and (z < bodies.BIN_WALL_H + 0.05 or z < -0.5):
+                self._left_workspace.append(self.objects[body].name)
+                p.removeBody(body, physicsClientId=self.client)
+                del self.objects[body]
+
+    def objects_left(self) -> int:
+        return sum(1 for b in self.objects if self._in_bin(b) and b not in self._held())
+
+    # ------------------------------------------------------------ camera
+    def capture(self) -> Observation:
+        rgb, depth = self.renderer.overhead(self.camera)
+        self._frame += 1
+        return Observation(rgb, depth, self.camera, self.bin_region(), self._frame)
+
+    def bin_region(self) -> tuple[int, int, int, int]:
+        ix, iy = bodies.BIN_INNER[0] / 2, bodies.BIN_INNER[1] / 2
+        us, vs = [], []
+        for sx in (-1, 1):
+            for sy in (-1, 1):
+                u, v, _ = self.camera.table_to_pixel(sx * ix, sy * iy, 0.0)
+                us.append(u)
+                vs.append(v)
+        k = self.camera.intrinsics
+        return (max(0, int(math.ceil(min(us)))), max(0, int(math.ceil(min(vs)))),
+                min(k.width, int(max(us))), min(k.height, int(max(vs))))
+
+    def verify_frame(self) -> np.ndarray:
+        """Depth frame of the fingertip region from a camera under the home pose looking up (the
+        home-pose view of the paper's cell). The tool is at home whenever this is called."""
+        return self.renderer.upward(self._home_tip(), self._yaw, self.wcfg.verify_px, self.wcfg.verify_view_m, 0.25)
+
+    # ------------------------------------------------------------ motions
+    def approach(self, target: ToolTarget) -> Motion:
+        w, g = self.wcfg, self.gripper
+        tip_z = max(target.z_m - w.insertion_m, w.floor_clearance_m)
+        above = (target.x_m, target.y_m, max(tip_z + 0.10, bodies.BIN_WALL_H + 0.10))
+        t = self._free_move(above)
+        self._truth = {}
+        # free space down to just above the highest thing under the open fingers
+        start_z = max(tip_z, min(above[2], self._highest_under(target) + START_ABOVE_M))
+        self.gripper.reset()
+        self._teleport((above[0], above[1], start_z), target.yaw_rad)
+        t += move_time(above, self._tool_pos, w.descent_speed_m_s, w.tool_accel_m_s2)
+        dz = w.descent_speed_m_s * w.time_step_s
+        z, peak = start_z, 0.0
+        while True:
+            z = max(tip_z, z - dz)
+            self._drive((target.x_m, target.y_m, z))
+            self.step(1)
+            t += w.time_step_s
+            force = self._tool_force()
+            peak = max(peak, force)
+            if force > w.collision_force_n:
+                self._truth = {"collision_force_n": round(force, 2), "tip_z_m": round(z, 4)}
+                return Motion(t, collided=True, peak_force_n=peak)
+            if z <= tip_z:
+                break
+        for _ in range(6):   # the constraint-driven base trails its target by a few steps
+            self.step(1)
+            t += w.time_step_s
+            peak = max(peak, self._tool_force())
+        return Motion(t, collided=False, peak_force_n=peak)
+
+    def _highest_under(self, target: ToolTarget) -> float:
+        """Top of what lies under the open fingers' footprint (ray tests: free space needs no physics)."""
+        g = self.gripper
+        half = g.profile.stroke_m / 2 + g.geom.thickness
+        across = g.profile.finger_width_m / 2 + 0.005
+        c, s = math.cos(target.yaw_rad), math.sin(target.yaw_rad)
+        starts, ends = [], []
+        for a in np.linspace(-half, half, 9):
+            for b in (-across, 0.0, across):
+                x, y = target.x_m + a * c - b * s, target.y_m + a * s + b * c
+                starts.append((x, y, 0.6))
+                ends.append((x, y, -0.01))
+        hits = p.rayTestBatch(starts, ends, physicsClientId=self.client)
+        return max((h[3][2] for h in hits if h[0] >= 0 and h[0] != g.body), default=0.0)
+
+    def _tool_force(self) -> float:
+        """Upward force of contacts on the tool (what the arm's force sensor feels during descent)."""
+        pts = p.getContactPoints(bodyA=self.gripper.body, physicsClientId=self.client)
+        return sum(pt[9] * pt[7][2] for pt in pts)
+
+    def lift(self) -> Motion:
+        """Stepped lift and hold, then the closed-form move home: the tool is set at home carrying
+        what hangs in its fingers (every body touching only the gripper or another such body)."""
+        w = self.wcfg
+        x, y, z0 = self._tool_pos
+        grasped = self._touching_objects()
+        profile = trapezoid(w.lift_m, w.tool_speed_m_s, w.tool_accel_m_s2, w.time_step_s)
+        for dz in profile:
+            self._drive((x, y, z0 + dz))
+            self.step(1)
+        hold = int(round(w.hold_s / w.time_step_s))
+        self.step(hold)
+        t = (len(profile) + hold) * w.time_step_s
+        home = self._home_tip()
+        t += self._free_move(home)
+        carried = self._held()
+        self._carry(carried, home)
+        self._truth = {"held": [self.objects[b].name for b in carried], "holding": bool(carried),
+                       "touched_at_close": [self.objects[b].name for b in grasped]}
+        return Motion(t)
+
+    def _carry(self, carried: list[int], tip) -> None:
+        """Translate the gripper and what it carries to fingertips at `tip` (yaw kept)."""
+        c = self.client
+        shift = np.subtract(tip, self._tool_pos)
+        for b in carried:
+            pos, orn = p.getBasePositionAndOrientation(b, physicsClientId=c)
+            p.resetBasePositionAndOrientation(b, np.add(pos, shift).tolist(), orn, physicsClientId=c)
+            p.resetBaseVelocity(b, [0, 0, 0], [0, 0, 0], physicsClientId=c)
+        pos, orn = p.getBasePositionAndOrientation(self.gripper.body, physicsClientId=c)
+        p.resetBasePositionAndOrientation(self.gripper.body, np.add(pos, shift).tolist(), orn, physicsClientId=c)
+        p.resetBaseVelocity(self.gripper.body, [0, 0, 0], [0, 0, 0], physicsClientId=c)
+        self._drive(tuple(tip))
+
+    def _held(self) -> list[int]:
+        """Objects supported by the gripper alone: touching it, and touching nothing but it and each
+        other (physics, read for the transport and as ground truth; the label never sees it)."""
+        if self.gripper is None or self.gripper.body is None:
+            return []
+        c, g = self.client, self.gripper.body
+        touching = {pt[2] for pt in p.getContactPoints(bodyA=g, physicsClientId=c)} & set(self.objects)
+        held = set(touching)
+        changed = True
+        while changed:   # drop any body that also rests on something outside the held group
+            changed = False
+            for b in sorted(held):
+                others = {pt[2] for pt in p.getContactPoints(bodyA=b, physicsClientId=c)}
+                if others - held - {g}:
+                    held.discard(b)
+                    changed = True
+        return sorted(held)
+
+    def release_held(self) -> None:
+        """Open the fingers where the tool is and let what falls come to rest."""
+        if self.gripper is None:
+            return
+        held = self._held()
+        self.gripper.open_jaws()
+        if held or self._touching():
+            self.step(int(0.15 / self.wcfg.time_step_s))
+        self.gripper.reset()
+        self._settle(0.6)
+        self._sweep()
+
+    def _touching_objects(self) -> list[int]:
+        pts = p.getContactPoints(bodyA=self.gripper.body, physicsClientId=self.client)
+        return sorted({pt[2] for pt in pts} & set(self.objects))
+
+    def _touching(self) -> bool:
+        return bool(p.getContactPoints(bodyA=self.gripper.body, physicsClientId=self.client))
+
+    def place(self, mode: str) -> Motion:
+        w = self.wcfg
+        held = self._held()
+        home = self._home_tip()
+        if mode == "bin":
+            dest = (bodies.PLACE_BIN_XY[0], bodies.PLACE_BIN_XY[1], 0.3)
+            for b in held:   # dropped into the place bin: out of this scene
+                p.removeBody(b, physicsClientId=self.client)
+                del self.objects[b]
+        elif mode == "back":
+            ix, iy = bodies.BIN_INNER[0] / 2 - 0.07, bodies.BIN_INNER[1] / 2 - 0.07
+            dest = (self._rng.uniform(-ix, ix), self._rng.uniform(-iy, iy), 0.3)
+            for k, b in enumerate(held):
+                orn = p.getQuaternionFromEuler([0, 0, self._rng.uniform(0, 2 * math.pi)])
+                p.resetBasePositionAndOrientation(b, (dest[0], dest[1], 0.25 + 0.1 * k), orn, physicsClientId=self.client)
+                p.resetBaseVelocity(b, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
+        else:
+            raise AdapterError(f"place mode '{mode}'; allowed: bin, back")
+        t = move_time(home, dest, w.tool_speed_m_s, w.tool_accel_m_s2) * 2 + 0.5
+        self.gripper.reset()
+        self._teleport(home, 0.0)
+        if mode == "back" and held:
+            self._settle(1.0)
+        self._sweep()
+        return Motion(t)
+
+    def home(self) -> Motion:
+        home = self._home_tip()
+        t = self._free_move(home)
+        if self._touching():
+            self.release_held()
+        self.gripper.reset()
+        self._teleport(home, 0.0)
+        return Motion(t)
+
+    def truth(self) -> dict[str, Any]:
+        out = dict(self._truth)
+        out.setdefault("holding", False)
+        out["objects_left"] = self.objects_left()
+        out["left_workspace"] = list(self._left_workspace)
+        return out
+
+    # ------------------------------------------------------------ for tests and tools
+    def object_names(self) -> list[str]:
+        return [self.objects[b].name for b in sorted(self.objects)]
+
+    def poses(self) -> list[tuple[float, ...]]:
+        return [tuple(round(v, 6) for v in p.getBasePositionAndOrientation(b, physicsClientId=self.client)[0])
+                for b in sorted(self.objects)]
+
+    def place_object(self, spec: ObjectSpec, xy=(0.0, 0.0), yaw: float = 0.0) -> int:
+        """Put one object at rest in the bin (single-object tests)."""
+        z = bodies.bottom_height(spec) + 0.002
+        body = self.factory.create(spec, (xy[0], xy[1], z), bodies.yaw_quaternion(yaw))
+        self.objects[body] = spec
+        self._settle(1.0)
+        return body
+
+
+def make_world(cfg) -> PybulletWorld:
+    return PybulletWorld(cfg)
