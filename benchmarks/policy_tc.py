@@ -11,7 +11,7 @@ Equal density: `sampling_cnn` is given as many centres as the fcn's dense pass h
 the same region (18 angles each), so the ratio of their t_c is the FCN's speed-up at equal density.
 The paper network's sampling runs take seconds a frame, so they use `--slow-frames` frames.
 The networks are randomly initialised: t_c does not depend on the weights.
-Writes benchmarks/results/policy_tc.json.
+Writes benchmarks/results/policy_tc_<N>thread(s).json.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import platform
 import statistics
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -54,12 +55,16 @@ def make_policy(policy: dict, seed: int):
 
 def measure(policy, obs: list[Observation]) -> dict:
     policy.plan(obs[0])  # first call: allocations, caches
-    times, grasps = [], []
+    times, cpu, grasps = [], [], []
     for o in obs:
+        c0 = time.process_time()
         plan = policy.plan(o)
+        cpu.append(time.process_time() - c0)
         times.append(plan.t_c_s)
         grasps.append(len(plan.grasps))
-    return {**stats(times), "mean_grasps": round(statistics.mean(grasps), 1)}
+    # CPU seconds per plan: with one thread, what the wall time would be on a quiet core
+    return {**stats(times), "cpu_median_ms": round(1000 * statistics.median(cpu), 2),
+            "mean_grasps": round(statistics.mean(grasps), 1)}
 
 
 def main() -> int:
@@ -69,6 +74,8 @@ def main() -> int:
     ap.add_argument("--objects", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--skip-paper", action="store_true")
+    ap.add_argument("--threads", type=int, default=os.cpu_count() or 1,
+                    help="torch threads (default: cores; 1 gives load-robust CPU-time figures)")
     args = ap.parse_args()
     if args.frames < 20:
         ap.error("--frames: at least 20, so that the 90th percentile means something")
@@ -78,7 +85,7 @@ def main() -> int:
     from policies.fcn.model import make_sidecar, save_model
     from policies.fcn.network import build
 
-    threads = os.cpu_count() or 1
+    threads = args.threads
     torch.set_num_threads(threads)
     rng = np.random.default_rng(args.seed)
     camera = CameraModel(Intrinsics.d435())
@@ -89,7 +96,7 @@ def main() -> int:
         r = measure(make_policy(policy, args.seed), frames)
         results[label] = r
         print(f"{label:34s} median {r['median_ms']:9.2f} ms  p90 {r['p90_ms']:9.2f}  min {r['min_ms']:9.2f}"
-              f"  ({r['frames']} frames)", flush=True)
+              f"  cpu {r['cpu_median_ms']:9.2f}  ({r['frames']} frames)", flush=True)
         return r
 
     for name in ("heuristic", "random"):
@@ -122,7 +129,7 @@ def main() -> int:
         "load_avg_1min": round(os.getloadavg()[0], 2),
         "policies": results,
     }
-    path = ROOT / "benchmarks" / "results" / "policy_tc.json"
+    path = ROOT / "benchmarks" / "results" / f"policy_tc_{threads}thread{'s' if threads > 1 else ''}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2) + "\n")
     print(path)

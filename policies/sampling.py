@@ -88,6 +88,7 @@ class SamplingPolicy(FcnPolicy):
     def rank(self, observation: Observation) -> list[Grasp]:
         if self.net is None:
             self.load()
+        self._fit(observation)
         n = self.cfg.samples or self.density_samples(observation)
         u0, v0, u1, v1 = observation.bin_region or (0, 0, observation.width, observation.height)
         us = self._rng.uniform(u0, u1 - 1, size=n)

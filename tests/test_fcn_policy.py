@@ -100,3 +100,14 @@ def test_choosing_heuristic_or_validating_fcn_never_imports_torch():
         "assert 'torch' not in sys.modules, 'torch imported'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+def test_a_frame_at_half_the_training_width_gets_half_the_crop(model):
+    """Objects are half as many pixels wide at 640x360: crops (and the grid) shrink with them."""
+    rgb = np.random.default_rng(1).integers(0, 255, (360, 640, 3), dtype=np.uint8)
+    small = Observation(rgb, None, CameraModel(Intrinsics.d435().scaled(640, 360)), (150, 50, 500, 300))
+    policy = make("fcn", model)
+    _, us, vs = policy.success_map(small)
+    assert policy.crop_px == 80 and policy.scale == 1.0
+    assert np.allclose(np.diff(us), 16, atol=0.6)
+    assert abs(us[0] - 150) <= 1 and abs(vs[0] - 50) <= 1

@@ -40,7 +40,7 @@ def test_learns_the_visible_angle_to_90_percent_in_under_a_minute(bars, tmp_path
     assert (tmp_path / "m.curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert side["architecture"] == "tiny" and side["seed"] == 3
     assert side["angle_bins"]["convention"] == angles.CONVENTION
-    assert side["input"] == {"crop_px": 32, "input_px": 32, "stride_px": 16}
+    assert side["input"] == {"crop_px": 32, "image_width": 1280, "input_px": 32, "stride_px": 16}
     assert side["datasets"][0]["fraction"] == 1.0 and side["datasets"][0]["name"] == "synthetic-bars"
     assert side["class_balance"]["val"]["attempts"] == side["datasets"][0]["val_pos"] + side["datasets"][0]["val_neg"]
     assert side["code_version"]

@@ -75,7 +75,7 @@ def train_job(data: list[str], out: str | Path, *, val_split: float = 0.1, epoch
     seconds = time.perf_counter() - start
     val = result.validation()
     sidecar = model_file.make_sidecar(
-        result.net, crop_px=mix.crop_px,
+        result.net, crop_px=mix.crop_px, image_width=mix.image_width,
         datasets=mix.describe(), seed=seed, val_split=val_split, class_balance=balance,
         validation=val, training={**settings_dict(settings), "best_epoch": result.best_epoch,
                                   "stopped_early": result.stopped_early, "seconds": round(seconds, 2),

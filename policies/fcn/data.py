@@ -106,6 +106,8 @@ class DataMix:
         self.val_split = val_split
         self.seed = seed
         self.crop_px = sources[0].crop_px
+        self.image_width = int((sources[0].info.get("image") or {}).get("width") or 0) or None
+        """Frame width the crops were cut from: the policy scales crops with the frame it is given."""
 
     @classmethod
     def open(cls, specs: list[str], val_split: float = 0.1, seed: int = 0) -> "DataMix":
@@ -118,6 +120,11 @@ class DataMix:
         if len(sizes) > 1:
             desc = ", ".join(f"{s.path}={s.crop_px}px" for s in sources)
             raise DatasetError(f"--data: crops differ in size ({desc}); mix datasets of one crop size")
+        widths = {int((s.info.get("image") or {}).get("width") or 0) for s in sources}
+        if len(widths) > 1:
+            desc = ", ".join(f"{s.path}={(s.info.get('image') or {}).get('width')}px" for s in sources)
+            raise DatasetError(f"--data: frames differ in width ({desc}), so objects differ in scale; "
+                               "mix datasets of one camera resolution")
         mix = cls(sources, val_split, seed)
         mix.index()
         return mix

@@ -35,13 +35,15 @@ def weights_path(out: str | Path) -> Path:
     return out if out.suffix == ".safetensors" else out.with_name(out.name + ".safetensors")
 
 
-def make_sidecar(net: GraspFCN, *, crop_px: int, **fields: Any) -> dict[str, Any]:
-    """The fixed part of a sidecar for `net`; `fields` adds datasets, seed, validation, ..."""
+def make_sidecar(net: GraspFCN, *, crop_px: int, image_width: int | None = 1280, **fields: Any) -> dict[str, Any]:
+    """The fixed part of a sidecar for `net`; `fields` adds datasets, seed, validation, ...
+    `crop_px` is the side of the training crops in pixels of frames `image_width` wide."""
     return {
         "schema": MODEL_SCHEMA,
         "architecture": net.architecture,
         "angle_bins": {"count": angles.N_BINS, "convention": angles.CONVENTION},
-        "input": {"crop_px": int(crop_px), "input_px": net.input_px, "stride_px": net.stride_px},
+        "input": {"crop_px": int(crop_px), "image_width": image_width, "input_px": net.input_px,
+                  "stride_px": net.stride_px},
         **fields,
     }
 

@@ -59,13 +59,25 @@ class FcnPolicy(Policy):
                                  "train one with `graspcell train --data DIR --out MODEL`")
         set_threads(self.cfg.threads)
         self.net, self.sidecar = load_model(self.cfg.model)
-        self.crop_px = int(self.sidecar["input"]["crop_px"])
-        self.scale = self.net.input_px / self.crop_px
+        self._train_crop_px = int(self.sidecar["input"]["crop_px"])
+        self._train_width = self.sidecar["input"].get("image_width")
+        self._fit(None)
+
+    def _fit(self, obs: Observation | None) -> None:
+        """Crop side for this frame: the training crop, scaled when frames are rendered at
+        another width than the training frames (the objects' scale in pixels follows)."""
+        width = obs.width if obs is not None else None
+        crop = self._train_crop_px
+        if width and self._train_width and width != self._train_width:
+            crop = max(8, round(crop * width / self._train_width))
+        self.crop_px = crop
+        self.scale = self.net.input_px / crop
 
     def success_map(self, obs: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(18, H', W') success probabilities and the frame (u, v) of every output cell."""
         if self.net is None:
             self.load()
+        self._fit(obs)
         net = self.net
         margin = self.crop_px // 2
         img, u0, v0 = padded_region(obs, self.cfg.region == "bin", margin)
