@@ -77,20 +77,29 @@ def test_two_workers_interleave_without_loss_or_duplication(tmp_path):
     assert len({s["seed"] for s in info["seeds"]}) == 2
 
 
+def start_fleet(out: Path, attempts: int, *extra: str) -> subprocess.Popen:
+    slow = [f"--set=world.{k}={json.dumps(v)}" for k, v in REAL_TIME.items()]
+    args = [sys.executable, "-m", "controller.cli", "collect", "--out", str(out), "--attempts", str(attempts),
+            "--workers", "2", "--no-progress", "--log-level", "warning", "--log-format", "json",
+            "--set", "task.place=back", "--set", "task.attempts=10", "--set", "policy.fixed=false",
+            "--set", "collect.shard_rows=16", "--set", "cycle.consecutive_failures_limit=50",
+            "--set", f"world.script={json.dumps(SCRIPT)}", *slow, *extra]
+    return subprocess.Popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def worker_processes(recorder: subprocess.Popen) -> list[psutil.Process]:
+    return [p for p in psutil.Process(recorder.pid).children()   # not multiprocessing's resource tracker
+            if "spawn_main" in " ".join(p.cmdline())]
+
+
 @pytest.mark.slow
 def test_a_killed_worker_is_reported_and_restarted_losing_only_its_attempt_in_flight(tmp_path):
     out = tmp_path / "d"
-    slow = [f"--set=world.{k}={json.dumps(v)}" for k, v in REAL_TIME.items()]
-    args = [sys.executable, "-m", "controller.cli", "collect", "--out", str(out), "--attempts", "200", "--workers", "2",
-            "--no-progress", "--log-level", "warning", "--log-format", "json", "--set", "task.place=back",
-            "--set", "task.attempts=10", "--set", "policy.fixed=false", "--set", "collect.shard_rows=16",
-            "--set", "cycle.consecutive_failures_limit=50", "--set", f"world.script={json.dumps(SCRIPT)}", *slow]
-    proc = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = start_fleet(out, 200)
     try:
         wait_for_rows(out, 30, proc)
-        workers = [p for p in psutil.Process(proc.pid).children()   # not multiprocessing's resource tracker
-                   if "spawn_main" in " ".join(p.cmdline())]
-        assert len(workers) >= 2
+        workers = worker_processes(proc)
+        assert len(workers) == 2
         os.kill(workers[0].pid, signal.SIGKILL)
         _, err = proc.communicate(timeout=120)
     finally:
@@ -102,3 +111,30 @@ def test_a_killed_worker_is_reported_and_restarted_losing_only_its_attempt_in_fl
     assert len(died) == 1 and died[0]["cause"] == "signal 9"
     found = assert_nothing_lost_or_doubled(out, 200, per_scene=10)
     assert any(restart == 1 for _, restart in found["cells"])    # the restarted cell contributed
+
+
+@pytest.mark.slow
+def test_workers_stop_when_the_recorder_is_killed_and_resume_completes(tmp_path):
+    out = tmp_path / "d"
+    proc = start_fleet(out, 100000)
+    workers: list[psutil.Process] = []
+    try:
+        wait_for_rows(out, 30, proc)
+        workers = worker_processes(proc)
+        assert len(workers) == 2
+        proc.kill()
+        proc.communicate(timeout=30)
+        _, alive = psutil.wait_procs(workers, timeout=60)   # orphans notice the recorder is gone
+        assert alive == []
+    finally:
+        for p in [proc.pid, *(w.pid for w in workers)]:
+            try:
+                os.kill(p, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        proc.wait()
+    validate(out)
+    resumed = start_fleet(out, 120, "--resume")
+    _, err = resumed.communicate(timeout=120)
+    assert resumed.returncode == 0, err
+    assert [r["attempt"] for r in rows(out)] == list(range(120))

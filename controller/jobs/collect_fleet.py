@@ -8,8 +8,8 @@ Keys (documented in docs/collect.md):
 
 The recorder listens on `[collect] listen` (port 0: a free port, told to its local workers); workers on
 other hosts reach it with `[collect] connect`, directly or through a Zenoh router. Each worker process
-has a run id, and numbers its messages (`seq`); the recorder keeps the first message of each
-(run, seq), so nothing is written twice, and assigns the dataset's attempt ids itself. A local worker
+has a run id, and numbers its messages (`seq`, from 1, in order); the recorder writes a message only
+if its seq is past the last one written for that run, so nothing is written twice, and assigns the dataset's attempt ids itself. A local worker
 that dies is reported and restarted with a new seed (rank, restart) and loses only its attempt in flight.
 """
 
@@ -97,8 +97,7 @@ def collect_fleet(cfg: Config, out: str | Path, *, resume: bool = False, name: s
 
     ctx = multiprocessing.get_context("spawn")
     workers = [_Worker(rank) for rank in range(c.workers)]
-    seen: set[tuple[str, int]] = set()
-    runs: set[str] = set()
+    last_seq: dict[str, int] = {}   # worker run -> newest seq written (a publisher's messages arrive in order)
     stats = {"surplus": 0, "rejected": 0, "restarts": 0}
     stop_requested = threading.Event()
     try:
@@ -133,14 +132,13 @@ def collect_fleet(cfg: Config, out: str | Path, *, resume: bool = False, name: s
                             log.warning("message ignored", error=str(exc))
                             continue
                         run = msg["worker"].get("run", "")
-                        if msg.get("dataset") != dataset or (run, msg["seq"]) in seen:
+                        if msg.get("dataset") != dataset or msg["seq"] <= last_seq.get(run, 0):
                             continue
-                        seen.add((run, msg["seq"]))
-                        if run not in runs:
-                            runs.add(run)
+                        if run not in last_seq:
                             writer.add_seed(session=msg["worker"].get("session"), worker=msg["worker"].get("rank"),
                                             restart=msg["worker"].get("restart"), seed=msg["worker"].get("seed"),
                                             cell=msg["cell"])
+                        last_seq[run] = msg["seq"]
                         writer.note_frame(msg["frame"]["width"], msg["frame"]["height"], msg["row"]["crop_px"])
                         rows.append(msg["row"])
                     room = max(0, target - writer.attempts)

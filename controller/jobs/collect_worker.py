@@ -15,12 +15,15 @@ import time
 import uuid
 from typing import Any
 
+import structlog
 import zenoh
 
 from controller.config import Config, build_config
 from controller.errors import BadInput, BusError
 from controller.jobs.collect import IdleGuard, cell_config, derive_seed, run_cell
 from controller.listeners.recorder import DatasetRecorder
+
+log = structlog.get_logger("graspcell.collect")
 
 ATTEMPT_SCHEMA = "graspcell.dataset-attempt/1"
 CONTROL_SCHEMA = "graspcell.dataset-control/1"
@@ -117,6 +120,10 @@ def run_worker(cfg: Config, *, rank: int, restart: int = 0, session: int = 0, co
                 seq["n"] += 1
                 pub.put(encode_attempt(cell=cell, seq=seq["n"], dataset=dataset, worker=worker, row=row,
                                        frame=(observation.width, observation.height)))
+                if not pub.matching_status.matching:
+                    # the recorder is gone (killed, or its host unreachable): collecting on would be lost work
+                    log.warning("recorder gone; worker stopping", rank=rank)
+                    return False
                 return not runner_box["stop"].is_set()
 
             def on_runner(runner) -> None:
