@@ -210,9 +210,27 @@ def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str
     overridden: dict[str, str] = {}
     for text in overrides:
         key, value = parse_override(text)
+        _retype(raw, key, value, overridden)
         set_dotted(raw, key, value, text)
         overridden[key] = text
     return build_config(raw, source, overridden)
+
+
+def _retype(raw: dict[str, Any], key: str, value: Any, overridden: dict[str, str]) -> None:
+    """`--set world.type=...` to another type: the file's keys for the old type do not apply to the
+    new one, so they are dropped; the common keys (those the new type also has) and any key given
+    with --set are kept."""
+    section, _, field_name = key.partition(".")
+    if field_name != "type" or section not in ADAPTER_SECTIONS or not isinstance(raw.get(section), dict):
+        return
+    body = raw[section]
+    if body.get("type", DEFAULT_TYPES[section]) == value or not isinstance(value, str):
+        return
+    try:
+        allowed = ADAPTER_SECTIONS[section].config_model(value).model_fields
+    except ConfigError:
+        return  # an unknown type is reported by build_config, naming the --set
+    raw[section] = {k: v for k, v in body.items() if k in allowed or k == "type" or f"{section}.{k}" in overridden}
 
 
 def read_toml(path: Path) -> dict[str, Any]:

@@ -110,21 +110,23 @@ def test_bounded_call_returns_raises_and_times_out():
 
 def test_bounded_calls_never_overlap():
     caller = BoundedCaller()
-    inside = []
-    overlap = []
+    inside: list[int] = []
+    overlap: list[bool] = []
+    release = threading.Event()
 
-    def work():
-        if inside:
-            overlap.append(True)
+    def work(block: bool):
+        overlap.append(bool(inside))
         inside.append(1)
-        time.sleep(0.02)
+        if block:
+            release.wait(5)
         inside.pop()
 
     try:
         with pytest.raises(AdapterTimeout):
-            caller.call(0.005, work)
-        caller.call(1.0, work)
-        assert not overlap
+            caller.call(0.01, work, True)       # overruns: the worker stays busy with it
+        threading.Timer(0.05, release.set).start()
+        caller.call(5.0, work, False)           # queued behind the overrun call, never beside it
+        assert overlap == [False, False]
     finally:
         caller.close()
 
