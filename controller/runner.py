@@ -162,12 +162,14 @@ class Runner:
 
     def _do_plan(self) -> None:
         obs = self._observation
-        start = time.perf_counter()
         done = self._work("plan", (self.cell.policy.plan, obs))
         if done is None:
             return
+        # t_c: the policy's own wall clock (measured where it ran) plus choosing among its grasps;
+        # the hand-off to the worker thread is the cycle's overhead, measured by the cycle benchmark
+        start = time.perf_counter()
         choice = self.memory.choose(done[0].grasps, self.cfg.policy.top_k, self._rng)
-        t_c = time.perf_counter() - start
+        t_c = done[0].t_c_s + time.perf_counter() - start
         if choice is None:
             self.machine.send("no_grasp", t_c_s=t_c)
             return
