@@ -17,6 +17,7 @@ import argparse
 import json
 import os
 import platform
+import re
 import shutil
 import subprocess
 import sys
@@ -36,12 +37,17 @@ SCRIPTED = ["--set", "world.type=scripted", "--set", "policy.type=scripted", "--
             "--set", 'world.script=["success", "empty", "dropped", "collision", "success"]']
 
 
+ATTEMPT_ID = re.compile(rb'"attempt":(\d+)')
+
+
 def rows_now(out: Path) -> int:
+    """Shards (info.json's count) plus the journal's attempts past them, without decoding the crops."""
     try:
         counted = ds.read_info(out)["counts"]["attempts"]
+        journal = (out / ds.JOURNAL).read_bytes() if (out / ds.JOURNAL).exists() else b""
     except Exception:  # noqa: BLE001 - not created yet, or being replaced
         return 0
-    return counted + sum(1 for r in ds.read_journal(out) if r["attempt"] >= counted)
+    return counted + sum(1 for m in ATTEMPT_ID.finditer(journal) if int(m.group(1)) >= counted)
 
 
 def run_once(world: str, workers: int, attempts: int, seed: int) -> dict:
@@ -55,6 +61,7 @@ def run_once(world: str, workers: int, attempts: int, seed: int) -> dict:
     start = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     done = threading.Event()
+    ticks = {"n": 0}
 
     def sample() -> None:
         me = psutil.Process(proc.pid)
@@ -67,7 +74,9 @@ def run_once(world: str, workers: int, attempts: int, seed: int) -> dict:
                         peak["workers"][child.pid] = max(peak["workers"].get(child.pid, 0), rss)
             except psutil.Error:
                 pass
-            samples.append((time.perf_counter() - start, rows_now(out)))
+            ticks["n"] += 1
+            if ticks["n"] % 5 == 0:   # rows every 0.5 s, RSS every 0.1 s
+                samples.append((time.perf_counter() - start, rows_now(out)))
             done.wait(0.1)
 
     sampler = threading.Thread(target=sample, daemon=True)
@@ -76,6 +85,7 @@ def run_once(world: str, workers: int, attempts: int, seed: int) -> dict:
     wall = time.perf_counter() - start
     done.set()
     sampler.join()
+    samples.append((wall, rows_now(out)))
     if proc.returncode != 0:
         raise SystemExit(f"collect failed ({proc.returncode}): {err.strip().splitlines()[-1] if err.strip() else ''}")
     first = next((t for t, n in samples if n > 0), None)

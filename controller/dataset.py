@@ -201,8 +201,8 @@ class DatasetWriter:
                 "counts": {}, "seeds": [], "crop_px": None, "image": None, "config": self.config,
                 "code_version": self.code_version, "created": _now(), "sessions": [],
             }
-            self._write_info()
-        self._guard(lambda: self._open_journal())
+            self._guard(self._write_info)
+        self._guard(self._open_journal)
         return self
 
     def close(self) -> None:
