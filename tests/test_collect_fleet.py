@@ -138,3 +138,24 @@ def test_workers_stop_when_the_recorder_is_killed_and_resume_completes(tmp_path)
     _, err = resumed.communicate(timeout=120)
     assert resumed.returncode == 0, err
     assert [r["attempt"] for r in rows(out)] == list(range(120))
+
+
+@pytest.mark.slow
+def test_sigint_to_the_recorder_stops_the_fleet_flushes_and_exits_0(tmp_path):
+    out = tmp_path / "d"
+    proc = start_fleet(out, 100000)
+    try:
+        wait_for_rows(out, 30, proc)
+        workers = worker_processes(proc)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+        _, alive = psutil.wait_procs(workers, timeout=30)
+        assert alive == []
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    report = validate(out)
+    assert report.notes == [] and report.attempts >= 30
+    assert [r["attempt"] for r in rows(out)] == list(range(report.attempts))
