@@ -112,7 +112,7 @@ def test_split_is_disjoint_deterministic_and_fractions_nest(tmp_path):
 
 
 def test_training_batches_are_shuffled_per_epoch_and_seeded(tmp_path):
-    ds = write_dataset(tmp_path / "d", 300, shard_rows=50)
+    ds = write_dataset(tmp_path / "d", 160, shard_rows=40)
     mix = DataMix.open([str(ds)], val_split=0.1, seed=0)
 
     def labels(epoch):
