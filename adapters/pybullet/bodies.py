@@ -15,7 +15,7 @@ import pybullet as p
 from adapters.pybullet.objects import ObjectSpec, Part
 
 # The pick bin, centred on the table origin under the camera; inner floor size and wall height.
-BIN_INNER = (0.50, 0.36)
+BIN_INNER = (0.60, 0.40)
 BIN_WALL_H = 0.10
 BIN_WALL_T = 0.012
 PLACE_BIN_XY = (0.0, 0.62)   # beside the pick bin, out of the camera's view at 1 m

@@ -21,13 +21,22 @@ class PybulletWorldConfig(StrictModel):
     """Constraint solver iterations; with friction anchors 10-20 hold grasps (notes/sim.md)."""
     object_friction: float = Field(default=0.8, gt=0, le=2)
     """Lateral friction of rigid objects (toys carry their own, see the catalogue)."""
-    finger_friction: float = Field(default=1.0, gt=0, le=2)
-    """Lateral friction of the finger pads (rigid aluminium pads and silicone soft fingers alike)."""
+    finger_friction: float = Field(default=0.7, gt=0, le=2)
+    """Lateral friction of the RG6's rigid pads (hard plastic on the smooth YCB surfaces)."""
     soft_finger_friction: float = Field(default=1.2, gt=0, le=2)
     """Lateral friction of the soft fingers' silicone skin."""
+    soft_finger_stiffness: float = Field(default=3000.0, gt=100, le=1e6)
+    """Contact stiffness of the soft fingers' skin, N/m: silicone gives under a fingertip landing
+    on an object (the rigid pads have rigid contact)."""
     bin_friction: float = Field(default=0.5, gt=0, le=2)
-    collision_force_n: float = Field(default=25.0, gt=0, le=500)
-    """Vertical force on the tool during the descent that stops it: the emergency stop."""
+    collision_force_n: float = Field(default=150.0, gt=0, le=500)
+    """Vertical force on the tool during the descent that stops it: the emergency stop (150 N is
+    the UR5's default protective-stop force limit)."""
+    execution_error_m: float = Field(default=0.01, ge=0, le=0.05)
+    """Standard deviation of the tool's position error at the grasp, per axis (hand-eye
+    calibration and arm repeatability of a real cell); drawn from the scene seed, recorded in truth."""
+    execution_error_rad: float = Field(default=0.08, ge=0, le=0.5)
+    """Standard deviation of the tool's yaw error at the grasp."""
     insertion_m: float = Field(default=0.035, ge=0, le=0.15)
     """How far below the seen top surface the fingertips descend (floored just above the bin floor)."""
     floor_clearance_m: float = Field(default=0.008, ge=0.001, le=0.05)

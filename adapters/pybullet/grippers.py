@@ -27,6 +27,12 @@ STALL_STEPS = 12
 # joints follow it through the gear constraints (CURL is their ratio to the root).
 ROOT_K, DISTAL_K, JOINT_D = 4.0, 1.5, 0.002
 CURL = 0.6
+# Most torque the gear coupling transmits, N m.
+GEAR_MAX_NM = 3.0
+# Rest angle of each root joint, splayed slightly outwards: a finger pushed along its length then
+# bends (buckles) instead of standing like a column -- the omni-adaptive finger gives under a
+# fingertip landing on an object, where a rigid finger transmits the whole push to the arm.
+REST = 0.08
 
 
 class PybulletGripper(Gripper):
@@ -71,8 +77,13 @@ class PybulletGripper(Gripper):
         self.roots = [j for n, j in names.items() if n.endswith("_0") and n.startswith("f")]
         self.distal = [j for n, j in names.items() if n.startswith("f") and not n.endswith("_0")]
         friction = self.wcfg.soft_finger_friction if self.profile.soft else self.wcfg.finger_friction
+        soft_links = set(self.roots + self.distal)
         for link in range(-1, len(names)):
-            p.changeDynamics(body, link, lateralFriction=friction, frictionAnchor=1, physicsClientId=client)
+            kw = {}
+            if link in soft_links:
+                k = self.wcfg.soft_finger_stiffness
+                kw = {"contactStiffness": k, "contactDamping": 0.02 * k}
+            p.changeDynamics(body, link, lateralFriction=friction, frictionAnchor=1, physicsClientId=client, **kw)
         if self.profile.soft:
             p.setJointMotorControlArray(body, self.roots + self.distal, p.VELOCITY_CONTROL,
                                         forces=[0.0] * (len(self.roots) + len(self.distal)), physicsClientId=client)
@@ -88,13 +99,15 @@ class PybulletGripper(Gripper):
                 child = names[f"{stem}_{k}"]
                 c = p.createConstraint(body, root, body, child, p.JOINT_GEAR, [0, 1, 0], [0, 0, 0], [0, 0, 0],
                                        physicsClientId=client)
-                p.changeConstraint(c, gearRatio=1.0 / CURL, maxForce=3.0, erp=0.2, physicsClientId=client)
+                p.changeConstraint(c, gearRatio=1.0 / CURL, maxForce=GEAR_MAX_NM, erp=0.2, physicsClientId=client)
 
     def reset(self) -> None:
         """Fingers straight and fully open, at once (free space: nothing to simulate)."""
         c, b = self.client, self.body
-        for j in self.jaws + self.roots + self.distal:
+        for j in self.jaws + self.distal:
             p.resetJointState(b, j, 0.0, 0.0, physicsClientId=c)
+        for j in self.roots:
+            p.resetJointState(b, j, REST, 0.0, physicsClientId=c)
         self._drive(-CLOSE_SPEED_M_S, OPEN_FORCE_N)
         self._closed = False
 
@@ -109,7 +122,8 @@ class PybulletGripper(Gripper):
         joints = self.roots + self.distal
         states = p.getJointStates(self.body, joints, physicsClientId=self.client)
         n = len(self.roots)
-        torques = [-(ROOT_K if i < n else DISTAL_K) * q - JOINT_D * qd for i, (q, qd, *_) in enumerate(states)]
+        torques = [-(ROOT_K * (q - REST) if i < n else DISTAL_K * q) - JOINT_D * qd
+                   for i, (q, qd, *_) in enumerate(states)]
         p.setJointMotorControlArray(self.body, joints, p.TORQUE_CONTROL, forces=torques, physicsClientId=self.client)
 
     # ------------------------------------------------------------ Gripper

@@ -48,6 +48,7 @@ class PybulletWorld(World):
         self._tool: int | None = None           # the constraint that carries the mounted gripper
         self.objects: dict[int, ObjectSpec] = {}
         self._rng = random.Random(0)
+        self._exec_rng = random.Random(1)
         self._frame = 0
         self._tool_pos = (HOME_XY[0], HOME_XY[1], self.wcfg.home_height_m)
         self._yaw = 0.0
@@ -143,6 +144,7 @@ class PybulletWorld(World):
     def new_scene(self, seed: int) -> int:
         self._clear_objects()
         self._rng = random.Random(seed)
+        self._exec_rng = random.Random(seed * 7919 + 1)   # its own stream: grasps do not shift the pile
         rng = self._rng
         pool = list(self.specs)
         if len(pool) >= self.num_objects:
@@ -223,10 +225,15 @@ class PybulletWorld(World):
     # ------------------------------------------------------------ motions
     def approach(self, target: ToolTarget) -> Motion:
         w, g = self.wcfg, self.gripper
+        error = (self._exec_rng.gauss(0, w.execution_error_m), self._exec_rng.gauss(0, w.execution_error_m),
+                 self._exec_rng.gauss(0, w.execution_error_rad))
+        target = ToolTarget(target.x_m + error[0], target.y_m + error[1], target.z_m,
+                            (target.yaw_rad + error[2]) % math.pi)
         tip_z = max(target.z_m - w.insertion_m, w.floor_clearance_m)
         above = (target.x_m, target.y_m, max(tip_z + 0.10, bodies.BIN_WALL_H + 0.10))
         t = self._free_move(above)
         self._truth = {}
+        self._error = [round(e, 5) for e in error]
         # free space down to just above the highest thing under the open fingers
         start_z = max(tip_z, min(above[2], self._highest_under(target) + START_ABOVE_M))
         self.gripper.reset()
@@ -242,7 +249,8 @@ class PybulletWorld(World):
             force = self._tool_force()
             peak = max(peak, force)
             if force > w.collision_force_n:
-                self._truth = {"collision_force_n": round(force, 2), "tip_z_m": round(z, 4)}
+                self._truth = {"collision_force_n": round(force, 2), "tip_z_m": round(z, 4),
+                               "execution_error": self._error}
                 return Motion(t, collided=True, peak_force_n=peak)
             if z <= tip_z:
                 break
@@ -290,7 +298,8 @@ class PybulletWorld(World):
         carried = self._held()
         self._carry(carried, home)
         self._truth = {"held": [self.objects[b].name for b in carried], "holding": bool(carried),
-                       "touched_at_close": [self.objects[b].name for b in grasped]}
+                       "touched_at_close": [self.objects[b].name for b in grasped],
+                       "execution_error": getattr(self, "_error", None)}
         return Motion(t)
 
     def _carry(self, carried: list[int], tip) -> None:

@@ -1,0 +1,174 @@
+"""Calibrate the simulated cell against the paper's real cell: the table of issue 4.
+
+    .venv/bin/python benchmarks/calibrate.py --clutter-attempts 60 --per-object 5 \
+        [--set world.collision_force_n=90 ...]
+
+Rows (each as the paper ran it): random grasps in clutter (10 objects, collection mode: what is
+picked goes back) with rg6 on toys, rg6 on YCB, omni4 on YCB; the heuristic on single objects
+(each object alone, `--per-object` attempts, re-dropped from a seed each time) with rg6, omni4
+and omni2 on Level-1 and Level-2. Every attempt goes through the same calls and label as the pick
+cycle. Prints simulator beside paper with 95% Wilson intervals and the label's agreement with ground
+truth; writes benchmarks/results/calibration.json with the world config it ran.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from sim_speed import target_of  # noqa: E402
+
+from adapters.pybullet.grippers import PybulletGripper  # noqa: E402
+from adapters.pybullet.testing import sim_config  # noqa: E402
+from adapters.pybullet.world import PybulletWorld  # noqa: E402
+from controller.config import parse_override  # noqa: E402
+from controller.metrics import wilson  # noqa: E402
+from controller.registry import policies  # noqa: E402
+from controller.verify import Verifier  # noqa: E402
+
+OUT = Path(__file__).resolve().parent / "results" / "calibration.json"
+HEURISTIC: dict = {}   # policy overrides for the heuristic rows (--set policy.segment=grey)
+PAPER = {
+    ("random", "rg6", "toys"): {"success": 0.389},
+    ("random", "rg6", "ycb_l1+ycb_l2"): {"success": 0.272, "collision": 0.262},
+    ("random", "omni4", "ycb_l1+ycb_l2"): {"success": 0.252},
+    ("heuristic", "rg6", "ycb_l1"): {"success": 0.538},
+    ("heuristic", "rg6", "ycb_l2"): {"success": 0.550},
+    ("heuristic", "omni4", "ycb_l1"): {"success": 0.788},
+    ("heuristic", "omni4", "ycb_l2"): {"success": 0.550},
+    ("heuristic", "omni2", "ycb_l1"): {},
+}
+
+
+class Trial:
+    """One world with one gripper and policy; `attempt()` does one pick as the cycle would."""
+
+    def __init__(self, gripper: str, objects: str, policy: str, world_set: dict, seed: int, num: int):
+        self.cfg = sim_config(gripper, objects, policy_type=policy, world=world_set,
+                              policy=dict(HEURISTIC) if policy == "heuristic" else {},
+                              task={"num_objects": num, "place": "back"}, cell={"seed": seed})
+        self.world = PybulletWorld(self.cfg)
+        self.world.open()
+        self.gripper = PybulletGripper(self.cfg, self.world, gripper)
+        self.world.mount(self.gripper)
+        self.policy = policies.entry(policy).factory_for(None)(self.cfg)
+        self.verifier = Verifier(self.cfg.verify)
+
+    def attempt(self) -> dict:
+        w, g = self.world, self.gripper
+        obs = w.capture()
+        before = w.verify_frame()
+        grasps = self.policy.plan(obs).grasps
+        if not grasps:
+            return {"outcome": "no_grasp", "success": False, "truth": None}
+        motion = w.approach(target_of(grasps[0], obs))
+        if motion.collided:
+            truth = w.truth()
+            w.home()
+            return {"outcome": "collision", "success": False, "truth": truth}
+        grip = g.grip(self.cfg.gripper.force_n or g.profile.default_force_n)
+        w.lift()
+        verdict = self.verifier.decide(g.profile, g.width(), before, w.verify_frame())
+        truth = w.truth()
+        if verdict.ok:
+            w.place("back")
+        else:
+            g.release()
+            w.home()
+        outcome = "success" if verdict.ok else ("dropped" if grip.has_object else "empty")
+        return {"outcome": outcome, "success": verdict.ok, "truth": truth}
+
+
+def summarise(key, records: list[dict]) -> dict:
+    n = len(records)
+    succ = sum(r["success"] for r in records)
+    coll = sum(r["outcome"] == "collision" for r in records)
+    labelled = [r for r in records if r["outcome"] not in ("collision", "no_grasp")]
+    agree = sum(r["success"] == bool(r["truth"] and r["truth"].get("holding")) for r in labelled)
+    return {"policy": key[0], "gripper": key[1], "objects": key[2], "attempts": n,
+            "success": succ / n if n else 0.0, "success_ci95": list(wilson(succ, n)),
+            "collision": coll / n if n else 0.0, "collision_ci95": list(wilson(coll, n)),
+            "label_agreement": agree / len(labelled) if labelled else None, "labelled": len(labelled),
+            "outcomes": {o: sum(r["outcome"] == o for r in records) for o in sorted({r["outcome"] for r in records})},
+            "paper": PAPER.get(key, {})}
+
+
+def clutter(gripper: str, objects: str, attempts: int, world_set: dict, seed: int, per_scene: int) -> list[dict]:
+    t = Trial(gripper, objects, "random", world_set, seed, 10)
+    out = []
+    for k in range(attempts):
+        if k % per_scene == 0:
+            t.world.new_scene(seed + k)
+        out.append(t.attempt())
+    t.world.close()
+    return out
+
+
+def single(gripper: str, objects: str, per_object: int, world_set: dict, seed: int) -> list[dict]:
+    t = Trial(gripper, objects, "heuristic", world_set, seed, 1)
+    everything = list(t.world.specs)
+    out = []
+    for i, spec in enumerate(everything):
+        t.world.specs = [spec]
+        for k in range(per_object):
+            t.world.new_scene(seed + 100 * i + k)
+            rec = t.attempt()
+            rec["object"] = spec.name
+            out.append(rec)
+    t.world.close()
+    return out
+
+
+def agreement(row: dict) -> str:
+    return "-" if row["label_agreement"] is None else f"{100 * row['label_agreement']:.1f}%"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--clutter-attempts", type=int, default=60)
+    ap.add_argument("--per-scene", type=int, default=15)
+    ap.add_argument("--per-object", type=int, default=5)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--rows", nargs="+", default=["clutter", "single"])
+    ap.add_argument("--set", dest="sets", action="append", default=[], help="world.key=value")
+    args = ap.parse_args()
+    world_set, policy_set = {}, {}
+    for text in args.sets:
+        key, value = parse_override(text)
+        section, _, name = key.partition(".")
+        {"world": world_set, "policy": policy_set}[section][name] = value
+    HEURISTIC.update(policy_set)
+    rows, start = [], time.perf_counter()
+    if "clutter" in args.rows:
+        for g, s in (("rg6", "toys"), ("rg6", "ycb_l1+ycb_l2"), ("omni4", "ycb_l1+ycb_l2")):
+            rows.append(summarise(("random", g, s), clutter(g, s, args.clutter_attempts, world_set, args.seed, args.per_scene)))
+    if "single" in args.rows:
+        for g in ("rg6", "omni4", "omni2"):
+            for s in ("ycb_l1", "ycb_l2"):
+                if g == "omni2" and s == "ycb_l2":
+                    continue
+                rows.append(summarise(("heuristic", g, s), single(g, s, args.per_object, world_set, args.seed)))
+    print(f"{'procedure':34} {'n':>4} {'sim success [95% CI]':>24} {'paper':>6} {'collision':>10} {'label=truth':>11}")
+    for r in rows:
+        lo, hi = r["success_ci95"]
+        paper = r["paper"].get("success")
+        print(f"{r['policy'] + ' ' + r['gripper'] + ' ' + r['objects']:34} {r['attempts']:4d} "
+              f"{100 * r['success']:6.1f}% [{100 * lo:4.1f}, {100 * hi:4.1f}]   "
+              f"{'' if paper is None else f'{100 * paper:5.1f}%':>6} {100 * r['collision']:9.1f}% "
+              f"{agreement(r):>11}")
+    total = [r for r in rows if r["labelled"]]
+    agree = sum(r["label_agreement"] * r["labelled"] for r in total) / max(1, sum(r["labelled"] for r in total))
+    print(f"label agrees with ground truth on {100 * agree:.1f}% of labelled attempts; {time.perf_counter() - start:.0f} s")
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    OUT.write_text(json.dumps({"schema": "graspcell.bench.calibration/1", "world_overrides": world_set,
+                               "heuristic_overrides": policy_set,
+                               "args": vars(args), "rows": rows, "label_agreement": agree}, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

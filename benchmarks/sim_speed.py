@@ -1,0 +1,107 @@
+"""Random grasps on the simulated cell: attempts per minute on one core, rendering and label included.
+
+    .venv/bin/python benchmarks/sim_speed.py --attempts 60 --objects 10 --width 640 --height 360
+
+Each attempt is what the pick cycle does (without its threads and bus): capture the overhead frame,
+the baseline verify frame, a uniform random grasp (policies/random.py), approach, close, lift, the
+verify frame and the label, then put what was picked back in the bin (collection mode) or release.
+A new seeded pile every `--per-scene` attempts, its drop and settling counted. Prints a table and
+writes benchmarks/results/sim_speed.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+from adapters.pybullet.grippers import PybulletGripper
+from adapters.pybullet.testing import sim_config
+from adapters.pybullet.world import PybulletWorld
+from controller.registry import policies
+from controller.runner import Runner  # noqa: F401  (the same target conversion is used below)
+from controller.verify import Verifier
+
+OUT = Path(__file__).resolve().parent / "results" / "sim_speed.json"
+
+
+def target_of(grasp, obs):
+    from adapters.base import ToolTarget
+
+    cam = obs.camera
+    depth = obs.depth_at(grasp.u, grasp.v, default_m=cam.pose[2, 3])
+    x, y, z = cam.pixel_to_table(grasp.u, grasp.v, depth)
+    return ToolTarget(x, y, z, cam.image_angle_to_yaw(grasp.angle))
+
+
+def bench(gripper: str, objects: str, args) -> dict:
+    cfg = sim_config(gripper, objects, policy_type="random",
+                     camera={"width": args.width, "height": args.height},
+                     task={"num_objects": args.objects, "place": "back"}, cell={"seed": args.seed})
+    world = PybulletWorld(cfg)
+    world.open()
+    grip_dev = PybulletGripper(cfg, world, gripper)
+    world.mount(grip_dev)
+    policy = policies.entry("random").factory_for(None)(cfg)
+    verifier = Verifier(cfg.verify)
+    outcomes: dict[str, int] = {}
+    agree = labelled = 0
+    start = time.perf_counter()
+    for k in range(args.attempts):
+        if k % args.per_scene == 0:
+            world.new_scene(args.seed + k)
+        obs = world.capture()
+        before = world.verify_frame()
+        grasp = policy.plan(obs).grasps[0]
+        motion = world.approach(target_of(grasp, obs))
+        if motion.collided:
+            outcome = "collision"
+            world.home()
+        else:
+            g = grip_dev.grip(grip_dev.profile.default_force_n)
+            world.lift()
+            verdict = verifier.decide(grip_dev.profile, grip_dev.width(), before, world.verify_frame())
+            truth = world.truth()
+            labelled += 1
+            agree += verdict.ok == truth["holding"]
+            outcome = "success" if verdict.ok else ("dropped" if g.has_object else "empty")
+            if verdict.ok:
+                world.place("back")
+            else:
+                grip_dev.release()
+                world.home()
+        outcomes[outcome] = outcomes.get(outcome, 0) + 1
+    wall = time.perf_counter() - start
+    world.close()
+    return {"gripper": gripper, "objects": objects, "num_objects": args.objects, "attempts": args.attempts,
+            "wall_s": round(wall, 2), "attempts_per_min": round(60 * args.attempts / wall, 1),
+            "physics_steps": world.steps, "outcomes": outcomes,
+            "label_agreement": round(agree / labelled, 4) if labelled else None}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--attempts", type=int, default=60)
+    ap.add_argument("--objects", type=int, default=10)
+    ap.add_argument("--per-scene", type=int, default=20)
+    ap.add_argument("--width", type=int, default=640)
+    ap.add_argument("--height", type=int, default=360)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--grippers", nargs="+", default=["rg6", "omni2", "omni4"])
+    ap.add_argument("--sets", nargs="+", default=["toys", "ycb_l1+ycb_l2"])
+    args = ap.parse_args()
+    rows = [bench(g, s, args) for g in args.grippers for s in args.sets]
+    print(f"{'gripper':8} {'objects':15} {'n':>4} {'att/min':>8} {'label=truth':>11}  outcomes")
+    for r in rows:
+        print(f"{r['gripper']:8} {r['objects']:15} {r['attempts']:4d} {r['attempts_per_min']:8.1f} "
+              f"{r['label_agreement'] if r['label_agreement'] is not None else '-':>11}  {r['outcomes']}")
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    OUT.write_text(json.dumps({"schema": "graspcell.bench.sim_speed/1", "render": f"{args.width}x{args.height}",
+                               "cpu": platform.processor() or platform.machine(), "rows": rows}, indent=2) + "\n")
+    print(f"wrote {OUT}")
+
+
+if __name__ == "__main__":
+    main()
