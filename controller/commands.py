@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import queue
+from pathlib import Path
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable
 
@@ -150,7 +151,11 @@ class CommandDesk:
             r.request("gripper", name=name)
             return {"applies": NEXT_OBSERVE, "gripper": name, "state": state}
         if kind == "policy":
-            cfg = r.cell.check_policy(request.args["name"], request.args.get("model"))
+            model = request.args.get("model")
+            if model is not None and not Path(model).expanduser().is_file():
+                # checked here so the reply says so; the swap itself would only log its failure
+                raise CommandError(f"policy: model file '{model}' not found on the cell's host")
+            cfg = r.cell.check_policy(request.args["name"], model)
             r.request("policy", name=request.args["name"], model=request.args.get("model"))
             return {"applies": NEXT_OBSERVE, "policy": cfg.policy.type, "state": state}
         raise CommandError(f"unknown command '{kind}'")
