@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import subprocess
@@ -199,6 +200,7 @@ def main() -> None:
     best = {k: min(v, key=lambda r: r.get("p99_ms", r.get("share_of_compute_cycle"))) for k, v in runs.items()}
     med = {k: {f: statistics.median(r[f] for r in v) for f in v[0]} for k, v in runs.items()}
     doc = {"benchmark": "bus_latency", "python": platform.python_version(), "repeats": args.repeats,
+           "cpus": os.cpu_count(), "load_average_1_5_15": [round(x, 2) for x in os.getloadavg()],
            "median_of_repeats": med, "best_of_repeats": best, "runs": runs,
            "targets": {"p99_ms": 2.0, "share_of_scripted_cycle": 0.05}}
     out = ROOT / "benchmarks" / "results" / "bus_latency.json"
@@ -213,7 +215,7 @@ def main() -> None:
           f"bus hooks {o['bus_hooks_per_attempt_ms']:.3f} ms/attempt = {100 * o['share_of_compute_cycle']:.1f}% of "
           f"the compute-only cycle, {100 * o['share_of_scripted_cycle']:.4f}% of the scripted cycle "
           f"({o['scripted_cycle_s']:.1f} s)")
-    print(f"wrote {out}")
+    print(f"load average {doc['load_average_1_5_15']} on {doc['cpus']} CPUs; wrote {out}")
 
 
 if __name__ == "__main__":
