@@ -78,6 +78,8 @@ def test_gripper_hot_swap_applies_at_the_next_observe_never_inside_a_grasp():
         assert reply["ok"] is True and reply["error"] is None
         assert reply["applies"] == "at the next observe" and reply["gripper"] == "omni2"
         assert got.wait_for(lambda c: sum(m["gripper"] == "omni2" for m in states(c)) >= 8)
+        [info] = query(session, "graspcell/swap/info")
+        assert info["config"]["gripper"]["type"] == "omni2"
         sub.undeclare()
         stop(session, cell, "swap")
 

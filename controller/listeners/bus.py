@@ -141,7 +141,8 @@ class BusPublisher(CycleListener):
         r = self.runner
         key = keys.info(self.cell)
         message = msgs.info_message(
-            self.cell, self.seq.next(key), config=r.cfg.to_dict(), versions=self._versions,
+            # the cell's config follows both hot swaps (the runner's follows only policy swaps)
+            self.cell, self.seq.next(key), config=r.cell.cfg.to_dict(), versions=self._versions,
             keys={"state": keys.state(self.cell), "attempt": keys.attempt(self.cell),
                   "summary": keys.summary(self.cell), "frames": keys.frames(self.cell),
                   "cmd": keys.cmd(self.cell), "info": key, "alive": keys.alive(self.cell)},
