@@ -7,7 +7,9 @@ and of each worker, as the dataset grows.
 Each run is a real `graspcell collect --workers K` process (a recorder plus K spawned workers); this
 script samples the RSS of the recorder and of its workers every 0.1 s with psutil, and the dataset's
 row count (info.json plus the journal), from which it takes the steady rate: rows per minute from the
-first row to the last (worker start-up excluded); `overall` includes start-up and shutdown.
+first row to the last (worker start-up excluded); `overall` includes start-up and shutdown. It also
+reports CPU seconds per attempt of the recorder and of the workers together (start-up included):
+on a shared machine those say more than the rates, which follow whatever else holds the cores.
 Writes benchmarks/results/collect_speed.json.
 """
 
@@ -50,14 +52,16 @@ def rows_now(out: Path) -> int:
     return counted + sum(1 for m in ATTEMPT_ID.finditer(journal) if int(m.group(1)) >= counted)
 
 
-def run_once(world: str, workers: int, attempts: int, seed: int) -> dict:
+def run_once(world: str, workers: int, attempts: int, seed: int, overrides: list[str] = ()) -> dict:
     out = Path(tempfile.mkdtemp(prefix="collect-bench-")) / "d"
     world_args = SCRIPTED if world == "scripted" else []
     cmd = [sys.executable, "-m", "controller.cli", "collect", "--preset", "2Finger-RigidSoft-5K",
            "--attempts", str(attempts), "--out", str(out), "--workers", str(workers), "--no-progress",
-           "--log-level", "warning", "--set", f"cell.seed={seed}", *world_args]
+           "--log-level", "warning", "--set", f"cell.seed={seed}", *world_args,
+           *[f"--set={o}" for o in overrides]]
     samples: list[tuple[float, int]] = []
     peak = {"recorder": 0, "workers": {}}
+    cpu = {"recorder": 0.0, "workers": {}}   # last seen CPU seconds (start-up included)
     start = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     done = threading.Event()
@@ -68,10 +72,14 @@ def run_once(world: str, workers: int, attempts: int, seed: int) -> dict:
         while not done.is_set():
             try:
                 peak["recorder"] = max(peak["recorder"], me.memory_info().rss)
+                t = me.cpu_times()
+                cpu["recorder"] = t.user + t.system
                 for child in me.children():
                     if "spawn_main" in " ".join(child.cmdline()):
                         rss = child.memory_info().rss
                         peak["workers"][child.pid] = max(peak["workers"].get(child.pid, 0), rss)
+                        t = child.cpu_times()
+                        cpu["workers"][child.pid] = t.user + t.system
             except psutil.Error:
                 pass
             ticks["n"] += 1
@@ -99,6 +107,9 @@ def run_once(world: str, workers: int, attempts: int, seed: int) -> dict:
         "wall_s": round(wall, 2), "first_row_s": round(first, 2) if first is not None else None,
         "overall_per_min": round(60.0 * attempts / wall, 1),
         "steady_per_min": round(steady, 1) if steady else None,
+        # CPU seconds per attempt hardly depend on what else runs on the machine, unlike the rates
+        "cpu_s_per_attempt_recorder": round(cpu["recorder"] / attempts, 4),
+        "cpu_s_per_attempt_workers": round(sum(cpu["workers"].values()) / attempts, 4),
         "peak_rss_recorder_mib": round(peak["recorder"] / mib, 1),
         "peak_rss_workers_mib": sorted(round(v / mib, 1) for v in peak["workers"].values()),
     }
@@ -110,22 +121,26 @@ def main() -> None:
     ap.add_argument("--counts", type=int, nargs="+", default=[500, 5000])
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="passed to graspcell collect, e.g. --set camera.width=640 --set camera.height=360")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "collect_speed.json"))
     args = ap.parse_args()
     runs = []
     for attempts in args.counts:
         for workers in args.workers:
-            r = run_once(args.world, workers, attempts, args.seed)
+            r = run_once(args.world, workers, attempts, args.seed, args.overrides)
             runs.append(r)
             print(f"{r['world']:<9} workers={workers} attempts={attempts:>5}: steady {r['steady_per_min']} /min, "
                   f"overall {r['overall_per_min']} /min (wall {r['wall_s']} s, first row {r['first_row_s']} s); "
-                  f"peak RSS recorder {r['peak_rss_recorder_mib']} MiB, workers {r['peak_rss_workers_mib']} MiB",
+                  f"CPU s/attempt recorder {r['cpu_s_per_attempt_recorder']}, workers {r['cpu_s_per_attempt_workers']}; "
+              f"peak RSS recorder {r['peak_rss_recorder_mib']} MiB, workers {r['peak_rss_workers_mib']} MiB",
                   flush=True)
     by = {(r["attempts"], r["workers"]): r for r in runs}
     scaling = {str(n): round(by[(n, 2)]["steady_per_min"] / by[(n, 1)]["steady_per_min"], 2)
                for n in args.counts if (n, 1) in by and (n, 2) in by
                and by[(n, 1)]["steady_per_min"] and by[(n, 2)]["steady_per_min"]}
-    doc = {"benchmark": "collect_speed", "world": args.world, "seed": args.seed, "cpus": os.cpu_count(),
+    doc = {"benchmark": "collect_speed", "world": args.world, "seed": args.seed, "overrides": args.overrides,
+           "cpus": os.cpu_count(),
            "load_avg_at_end": [round(x, 2) for x in os.getloadavg()], "python": platform.python_version(),
            "runs": runs, "scaling_2_over_1": scaling}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

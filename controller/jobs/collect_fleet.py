@@ -74,117 +74,126 @@ class _Worker:
         self.restarts = 0
         self.process: multiprocessing.Process | None = None
 
+    @property
+    def alive(self) -> bool:
+        return self.process is not None and self.process.is_alive()
+
 
 def collect_fleet(cfg: Config, out: str | Path, *, resume: bool = False, name: str | None = None,
                   install_signals: bool = True, show_progress: bool = True) -> dict[str, Any]:
     """Start `[collect] workers` local workers, write what every worker on the bus sends, stop them at the count."""
-    c = cfg.collect
-    target = c.attempts
     writer = open_writer(cfg, out, resume=resume, name=name)
-    dataset = writer.info["name"]
-    listen = [concrete(e) for e in c.listen]
-    inbox: queue.Queue = queue.Queue(maxsize=256)
-    closing = threading.Event()
+    fleet = FleetRecorder(cfg, writer)
+    stop_requested = threading.Event()
+    restore = _stop_on_signals(stop_requested) if install_signals else None
+    try:
+        fleet.run(stop_requested, show_progress)
+    finally:
+        if restore:
+            restore()
+        fleet.end_workers()
+        writer.close()
+    return {**_counts(writer), **fleet.stats}
 
-    def on_attempt(sample: zenoh.Sample) -> None:
-        item = sample.payload.to_bytes()
-        while not closing.is_set():   # a full inbox blocks zenoh, and BLOCK congestion blocks the publishers
+
+class FleetRecorder:
+    """The recorder's side: an inbox fed by the Zenoh subscriber, the local workers, the writer."""
+
+    def __init__(self, cfg: Config, writer):
+        self.cfg = cfg
+        self.writer = writer
+        self.target = cfg.collect.attempts
+        self.dataset = writer.info["name"]
+        self.listen = [concrete(e) for e in cfg.collect.listen]
+        self.workers = [_Worker(rank) for rank in range(cfg.collect.workers)]
+        self.stats = {"surplus": 0, "rejected": 0, "restarts": 0}
+        self.session = 0
+        self._inbox: queue.Queue = queue.Queue(maxsize=256)
+        self._closing = threading.Event()
+        self._last_seq: dict[str, int] = {}   # worker run -> newest seq written (a publisher's messages arrive in order)
+        self._ctx = multiprocessing.get_context("spawn")
+        self._progress: CollectProgress | None = None
+
+    def run(self, stop_requested: threading.Event, show_progress: bool) -> None:
+        c, w = self.cfg.collect, self.writer
+        self.session = w.start_session(workers=c.workers, target=self.target, listen=self.listen,
+                                       overrides=list(self.cfg.overrides))
+        log.info("collect fleet", out=str(w.root), name=self.dataset, have=w.attempts, target=self.target,
+                 workers=c.workers, listen=self.listen, session=self.session, resolved=self.cfg.to_dict())
+        with open_session(self.listen, list(c.connect)) as zs, \
+                CollectProgress(self.target, w.attempts, w.successes, show_progress) as self._progress:
+            sub = zs.declare_subscriber("graspcell/*/dataset/attempt", self._on_sample)
+            control = zs.declare_publisher(control_key(self.cfg.cell.id), congestion_control=zenoh.CongestionControl.BLOCK,
+                                           reliability=zenoh.Reliability.RELIABLE)
             try:
-                inbox.put(item, timeout=0.2)
+                if w.attempts < self.target:
+                    for worker in self.workers:
+                        self._start(worker)
+                while w.attempts < self.target and not stop_requested.is_set():
+                    self._take(_drain(self._inbox, timeout_s=0.5))
+                    _supervise(self.workers, self._start, c.max_restarts, self.stats)
+                # stop: the workers finish their attempt in flight; keep what they send up to the count
+                control.put(json.dumps({"schema": CONTROL_SCHEMA, "cell": self.cfg.cell.id, "seq": 1, "t": time.time(),
+                                        "dataset": self.dataset, "command": "stop"}).encode("utf-8"))
+                deadline = time.monotonic() + STOP_GRACE_S
+                while any(worker.alive for worker in self.workers) and time.monotonic() < deadline:
+                    self._take(_drain(self._inbox, timeout_s=0.2))
+                self._take(_drain(self._inbox, timeout_s=0.2))
+            finally:
+                self._closing.set()
+                sub.undeclare()
+                control.undeclare()
+
+    def end_workers(self) -> None:
+        """Terminate the workers still running (past the grace period, or after an error) and reap them all."""
+        for worker in self.workers:
+            if worker.alive:
+                log.warning("worker did not stop; terminating", rank=worker.rank)
+                worker.process.terminate()
+            if worker.process is not None:
+                worker.process.join(timeout=10)
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        item = sample.payload.to_bytes()
+        while not self._closing.is_set():   # a full inbox blocks zenoh, and BLOCK congestion the publishers
+            try:
+                self._inbox.put(item, timeout=0.2)
                 return
             except queue.Full:
                 continue
 
-    ctx = multiprocessing.get_context("spawn")
-    workers = [_Worker(rank) for rank in range(c.workers)]
-    last_seq: dict[str, int] = {}   # worker run -> newest seq written (a publisher's messages arrive in order)
-    stats = {"surplus": 0, "rejected": 0, "restarts": 0}
-    stop_requested = threading.Event()
-    try:
-        session = writer.start_session(workers=c.workers, target=target, listen=listen, overrides=list(cfg.overrides))
-        log.info("collect fleet", out=str(out), name=dataset, have=writer.attempts, target=target,
-                 workers=c.workers, listen=listen, session=session, resolved=cfg.to_dict())
-        raw = cfg.to_dict()
+    def _start(self, worker: _Worker) -> None:
+        c = self.cfg.collect
+        worker.process = self._ctx.Process(
+            target=worker_process, name=f"collect-worker-{worker.rank}", daemon=False,
+            args=(self.cfg.to_dict(), worker.rank, worker.restarts, self.session, self.listen + list(c.connect), self.dataset))
+        worker.process.start()
 
-        def start(w: _Worker) -> None:
-            w.process = ctx.Process(target=worker_process, name=f"collect-worker-{w.rank}", daemon=False,
-                                    args=(raw, w.rank, w.restarts, session, listen + list(c.connect), dataset))
-            w.process.start()
-
-        restore = _stop_on_signals(stop_requested) if install_signals else None
-        with open_session(listen, list(c.connect)) as zs, \
-                CollectProgress(target, writer.attempts, writer.successes, show_progress) as progress:
-            sub = zs.declare_subscriber("graspcell/*/dataset/attempt", on_attempt)
-            control = zs.declare_publisher(control_key(cfg.cell.id), congestion_control=zenoh.CongestionControl.BLOCK,
-                                           reliability=zenoh.Reliability.RELIABLE)
+    def _take(self, batch: list[bytes]) -> None:
+        """Write the new rows of `batch` (one fsync), up to the target; the rest is surplus."""
+        rows = []
+        for payload in batch:
             try:
-                if writer.attempts < target:
-                    for w in workers:
-                        start(w)
-
-                def take(batch: list[bytes]) -> None:
-                    rows = []
-                    for payload in batch:
-                        try:
-                            msg = decode_attempt(payload)
-                        except (ValueError, KeyError, TypeError) as exc:
-                            stats["rejected"] += 1
-                            log.warning("message ignored", error=str(exc))
-                            continue
-                        run = msg["worker"].get("run", "")
-                        if msg.get("dataset") != dataset or msg["seq"] <= last_seq.get(run, 0):
-                            continue
-                        if run not in last_seq:
-                            writer.add_seed(session=msg["worker"].get("session"), worker=msg["worker"].get("rank"),
-                                            restart=msg["worker"].get("restart"), seed=msg["worker"].get("seed"),
-                                            cell=msg["cell"])
-                        last_seq[run] = msg["seq"]
-                        writer.note_frame(msg["frame"]["width"], msg["frame"]["height"], msg["row"]["crop_px"])
-                        rows.append(msg["row"])
-                    room = max(0, target - writer.attempts)
-                    stats["surplus"] += max(0, len(rows) - room)
-                    rows = rows[:room]
-                    if rows:
-                        writer.append_many(rows)
-                        for r in rows:
-                            progress.advance(r["label"])
-
-                while writer.attempts < target and not stop_requested.is_set():
-                    batch = _drain(inbox, timeout_s=0.5)
-                    if batch:
-                        take(batch)
-                    _supervise(workers, start, c.max_restarts, stats)
-                # stop: the workers finish their attempt in flight; keep what they send up to the count
-                control.put(json.dumps({"schema": CONTROL_SCHEMA, "cell": cfg.cell.id, "seq": 1, "t": time.time(),
-                                        "dataset": dataset, "command": "stop"}).encode("utf-8"))
-                deadline = time.monotonic() + STOP_GRACE_S
-                while any(w.process is not None and w.process.is_alive() for w in workers):
-                    if time.monotonic() > deadline:
-                        for w in workers:
-                            if w.process is not None and w.process.is_alive():
-                                log.warning("worker did not stop; terminating", rank=w.rank)
-                                w.process.terminate()
-                        break
-                    batch = _drain(inbox, timeout_s=0.2)
-                    if batch:
-                        take(batch)
-                take(_drain(inbox, timeout_s=0.2))
-            finally:
-                closing.set()
-                sub.undeclare()
-                control.undeclare()
-                if restore:
-                    restore()
-    finally:
-        for w in workers:
-            if w.process is not None:
-                if w.process.is_alive():
-                    w.process.terminate()
-                w.process.join(timeout=10)
-        writer.close()
-    result = _counts(writer)
-    result.update(stats)
-    return result
+                msg = decode_attempt(payload)
+            except (ValueError, KeyError, TypeError) as exc:
+                self.stats["rejected"] += 1
+                log.warning("message ignored", error=str(exc))
+                continue
+            worker, run = msg["worker"], msg["worker"].get("run", "")
+            if msg.get("dataset") != self.dataset or msg["seq"] <= self._last_seq.get(run, 0):
+                continue   # another collection's, or already written
+            if run not in self._last_seq:
+                self.writer.add_seed(session=worker.get("session"), worker=worker.get("rank"),
+                                     restart=worker.get("restart"), seed=worker.get("seed"), cell=msg["cell"])
+            self._last_seq[run] = msg["seq"]
+            self.writer.note_frame(msg["frame"]["width"], msg["frame"]["height"], msg["row"]["crop_px"])
+            rows.append(msg["row"])
+        room = max(0, self.target - self.writer.attempts)
+        self.stats["surplus"] += max(0, len(rows) - room)
+        if rows[:room]:
+            self.writer.append_many(rows[:room])
+            for row in rows[:room]:
+                self._progress.advance(row["label"])
 
 
 def _drain(inbox: queue.Queue, timeout_s: float, most: int = 256) -> list[bytes]:
