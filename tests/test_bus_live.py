@@ -291,3 +291,22 @@ def test_a_second_cell_with_the_same_id_is_warned_about():
             second.start().join()
         assert any("already on the bus" in e["event"] for e in logs), logs
         stop(session, first, "twin")
+
+
+def test_state_messages_show_a_swap_pending_until_it_applies():
+    port = free_port()
+    world = {**SLOW, "approach_s": 0.3}   # a long approach: the request lands inside the attempt
+    cell = CellThread(live_config("pending", port, world=world), forever=True).start(listening_on=port)
+    got = Collector()
+    with plain_session(connect=[endpoint(port)], mode="client") as session:
+        sub = session.declare_subscriber("graspcell/pending/status/state", got)
+        assert got.wait_for(lambda c: any(m["state"] == "approach" for m in states(c)))
+        assert command(session, "pending", "gripper", name="rg6")["ok"]
+        assert got.wait_for(lambda c: any(m["gripper"] == "rg6" for m in states(c)))
+        sub.undeclare()
+        stop(session, cell, "pending")
+    seen = states(got)
+    first_new = next(i for i, m in enumerate(seen) if m["gripper"] == "rg6")
+    waiting = [m for m in seen[:first_new] if m["pending"].get("gripper") == "rg6"]
+    assert waiting and all(m["gripper"] == "omni4" for m in waiting)
+    assert "gripper" not in seen[first_new]["pending"]

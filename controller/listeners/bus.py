@@ -181,10 +181,12 @@ def _pending(runner: "Runner") -> dict[str, Any]:
         out["pause"] = True
     if runner.stopping or (m is not None and m.end_requested):
         out["stop"] = (m.end_requested if m is not None and m.end_requested else "stopped")
-    if runner._pending_gripper is not None:
-        out["gripper"] = runner._pending_gripper
-    if runner._pending_policy is not None:
-        out["policy"] = runner._pending_policy.policy.type
+    gripper = getattr(runner, "_pending_gripper", None)   # the runner's own bookkeeping: read, never set
+    policy = getattr(runner, "_pending_policy", None)
+    if gripper is not None:
+        out["gripper"] = gripper
+    if policy is not None:
+        out["policy"] = policy.policy.type
     return out
 
 
