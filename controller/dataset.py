@@ -188,6 +188,10 @@ class DatasetWriter:
         if not os.access(self.root, os.W_OK) or not os.access(self.root / SHARDS, os.W_OK):
             raise DatasetError(f"--out {self.root}: the directory is not writable")
         exists = (self.root / INFO).exists()
+        if exists and not self.resume and self._holds_nothing():
+            exists = False   # left by a collection that failed before its first attempt: nothing to keep
+            (self.root / INFO).unlink()
+            (self.root / JOURNAL).unlink(missing_ok=True)
         if exists and not self.resume:
             raise DatasetError(f"--out {self.root}: already holds a dataset; pass --resume to continue it, "
                                "or choose another directory")
@@ -313,6 +317,10 @@ class DatasetWriter:
         else:
             self._guard(self._write_info)
         (self.root / JOURNAL).unlink(missing_ok=True)
+
+    def _holds_nothing(self) -> bool:
+        journal = self.root / JOURNAL
+        return not shard_paths(self.root) and (not journal.exists() or journal.stat().st_size == 0)
 
     def _open_journal(self) -> None:
         self._journal = open(self.root / JOURNAL, "ab")

@@ -83,7 +83,8 @@ def test_unknown_format_version_is_refused_by_name(tmp_path, capsys):
 
 
 def test_existing_dataset_needs_resume(tmp_path):
-    with writer(tmp_path / "d") as w:
+    writer(tmp_path / "d").open().close()   # a collection that failed before its first attempt ...
+    with writer(tmp_path / "d") as w:       # ... is no dataset to protect
         w.append(make_row(0))
     with pytest.raises(DatasetError, match="--resume"):
         writer(tmp_path / "d").open()
