@@ -61,12 +61,14 @@ def _collect(args: argparse.Namespace) -> int:
         args.config = str(preset_path(args.preset))
     cfg = _load(args, {"task.objects": args.objects, "collect.attempts": args.attempts, "collect.workers": args.workers})
     if args.worker is not None:
-        from controller.jobs.collect_fleet import run_worker
+        from controller.jobs.collect_worker import run_worker
 
         if not cfg.collect.connect:
             raise BadInput("--worker: set the recorder's endpoint, e.g. --set 'collect.connect=[\"tcp/10.0.0.5:7450\"]'")
-        run_worker(cfg, rank=args.worker, connect=list(cfg.collect.connect),
-                   dataset=cfg.collect.name or args.preset or "")
+        dataset = cfg.collect.name or args.preset
+        if not dataset:
+            raise BadInput("--worker: name the dataset as the recorder does: --preset NAME or --set collect.name=NAME")
+        run_worker(cfg, rank=args.worker, connect=list(cfg.collect.connect), dataset=dataset)
         return 0
     result = collect_job(cfg, args.out, resume=args.resume, name=args.preset, show_progress=not args.no_progress)
     print(f"{result['out']}: {result['attempts']} attempts, {result['successes']} successes, {result['shards']} shards")

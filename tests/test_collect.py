@@ -129,6 +129,11 @@ def test_cli_refuses_bad_collect_arguments(tmp_path, capsys):
     assert main(["collect", "--attempts", "0", "--out", str(tmp_path)]) == 2
     assert main(["collect", "--attempts", "3"]) == 2
     assert "--out DIR: required" in capsys.readouterr().err
+    assert main(["collect", "--worker", "1"]) == 2
+    assert "collect.connect" in capsys.readouterr().err
+    assert main(["collect", "--worker", "1", "--set", 'collect.connect=["tcp/127.0.0.1:7450"]']) == 2
+    assert "--preset NAME or --set collect.name=NAME" in capsys.readouterr().err
+    assert main(["collect", "--worker", "1", "--out", str(tmp_path)]) == 2
 
 
 # ---------------------------------------------------------------- signals, in a real process

@@ -159,3 +159,37 @@ def test_sigint_to_the_recorder_stops_the_fleet_flushes_and_exits_0(tmp_path):
     report = validate(out)
     assert report.notes == [] and report.attempts >= 30
     assert [r["attempt"] for r in rows(out)] == list(range(report.attempts))
+
+
+@pytest.mark.slow
+def test_a_worker_started_elsewhere_joins_the_recorder_through_its_endpoint(tmp_path):
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    endpoint = f'["tcp/127.0.0.1:{port}"]'
+    out = tmp_path / "d"
+    recorder = start_fleet(out, 300, "--set", f"collect.listen={endpoint}", "--set", "collect.name=fleet-test")
+    remote = None
+    try:
+        wait_for_rows(out, 10, recorder)
+        slow = [f"--set=world.{k}={json.dumps(v)}" for k, v in REAL_TIME.items()]
+        remote = subprocess.Popen(
+            [sys.executable, "-m", "controller.cli", "collect", "--worker", "7", "--log-level", "error",
+             "--set", f"collect.connect={endpoint}", "--set", "collect.name=fleet-test", "--set", "task.place=back",
+             "--set", "task.attempts=10", "--set", "policy.fixed=false", "--set", "cycle.consecutive_failures_limit=50",
+             "--set", f"world.script={json.dumps(SCRIPT)}", *slow],
+            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        _, err = recorder.communicate(timeout=120)
+        assert recorder.returncode == 0, err
+        _, remote_err = remote.communicate(timeout=60)   # told to stop by the recorder
+        assert remote.returncode == 0, remote_err
+    finally:
+        for p in (recorder, remote):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait()
+    found = assert_nothing_lost_or_doubled(out, 300, per_scene=10)
+    assert 7 in {rank for rank, _ in found["cells"]}
+    assert "cell0-w7" in {s["cell"] for s in found["info"]["seeds"]}
