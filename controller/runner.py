@@ -250,6 +250,7 @@ class Runner:
             name, self._pending_gripper = self._pending_gripper, None
             try:
                 self.caller.call(self.cfg.cycle.timeouts.observe, self.cell.swap_gripper, name)
+                self.cfg = self.cfg.replace(gripper=self.cell.cfg.gripper)   # results record the swap
                 log.info("gripper swapped", gripper=name)
             except AdapterError as exc:
                 log.error("gripper swap failed", gripper=name, error=str(exc))
@@ -263,6 +264,21 @@ class Runner:
                 log.error("policy swap failed", policy=cfg.policy.type, error=str(exc))
 
     # ------------------------------------------------------------ requests from outside
+    def pending(self) -> dict[str, Any]:
+        """Requests taken but not applied yet (read from other threads; informational)."""
+        m = self.machine
+        out: dict[str, Any] = {}
+        if m is not None and m.pause_requested:
+            out["pause"] = True
+        if self.stopping or (m is not None and m.end_requested):
+            out["stop"] = (m.end_requested if m is not None and m.end_requested else "stopped")
+        gripper, policy = self._pending_gripper, self._pending_policy
+        if gripper is not None:
+            out["gripper"] = gripper
+        if policy is not None:
+            out["policy"] = policy.policy.type
+        return out
+
     def request(self, kind: str, **args: Any) -> None:
         """Thread-safe: queue a request for the runner thread."""
         self.commands.put(kind, **args)

@@ -6,6 +6,7 @@ import copy
 from typing import Any
 
 import pytest
+import structlog
 
 from controller.config import build_config
 from controller.listeners.base import CycleListener
@@ -81,6 +82,13 @@ def run_scripted(trials: int = 1, trace: Trace | None = None, **sections: dict[s
         runner = Runner(cfg, cell, [trace])
         totals = runner.run(trials=trials)
     return trace, runner, totals
+
+
+@pytest.fixture(autouse=True)
+def _fresh_logging():
+    """A test that configured logging onto its captured stream must not leave it to the next one."""
+    yield
+    structlog.reset_defaults()
 
 
 @pytest.fixture

@@ -8,7 +8,8 @@ import sys
 
 import pytest
 
-SCRIPTED = ["--set", "world.type=scripted", "--set", "gripper.type=scripted", "--set", "policy.type=scripted"]
+SCRIPTED = ["--set", "world.type=scripted", "--set", "gripper.type=scripted", "--set", "policy.type=scripted",
+            "--set", "bus.enabled=false"]   # the bus has its own tests; keep port 7447 free here
 
 
 def graspcell(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:

@@ -102,7 +102,7 @@ class BusPublisher(CycleListener):
         message = msgs.state_message(
             self.cell, self.seq.next(key), state=state, prev=prev, event=event,
             attempt=m.attempt_number if m else None, gripper=runner.gripper_name, policy=runner.policy_name,
-            trial=runner.trial, objects_left=runner.objects_left, pending=_pending(runner))
+            trial=runner.trial, objects_left=runner.objects_left, pending=runner.pending())
         self._put(key, message, msgs.STATE)
 
     def _put(self, key: str, message: dict[str, Any], schema: str) -> None:
@@ -170,24 +170,7 @@ class BusPublisher(CycleListener):
         m = r.machine
         return {"state": r.state, "trial": r.trial, "attempt": m.attempt_number if m else None,
                 "gripper": r.gripper_name, "policy": r.policy_name, "objects_left": r.objects_left,
-                "pending": _pending(r), "summary": summary}
-
-
-def _pending(runner: "Runner") -> dict[str, Any]:
-    """Requests the runner holds but has not applied yet; read across threads, informational."""
-    m = runner.machine
-    out: dict[str, Any] = {}
-    if m is not None and m.pause_requested:
-        out["pause"] = True
-    if runner.stopping or (m is not None and m.end_requested):
-        out["stop"] = (m.end_requested if m is not None and m.end_requested else "stopped")
-    gripper = getattr(runner, "_pending_gripper", None)   # the runner's own bookkeeping: read, never set
-    policy = getattr(runner, "_pending_policy", None)
-    if gripper is not None:
-        out["gripper"] = gripper
-    if policy is not None:
-        out["policy"] = policy.policy.type
-    return out
+                "pending": r.pending(), "summary": summary}
 
 
 def _version(dist: str) -> str:
