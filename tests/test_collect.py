@@ -191,3 +191,22 @@ def test_sigint_finishes_the_attempt_flushes_and_exits_0(tmp_path):
     report = validate(out)
     assert report.notes == [] and 10 <= report.attempts < 5000
     assert not (out / "journal.jsonl").exists() or (out / "journal.jsonl").stat().st_size == 0
+
+
+def test_disk_full_mid_collection_is_one_line_exit_1_and_the_dataset_stays_valid(tmp_path, monkeypatch, capsys):
+    real_fsync, calls = os.fsync, {"n": 0}
+
+    def fsync(fd):
+        calls["n"] += 1
+        if calls["n"] > 40:
+            raise OSError(28, "No space left on device")
+        real_fsync(fd)
+
+    monkeypatch.setattr(ds.os, "fsync", fsync)
+    out = tmp_path / "d"
+    code = main(["collect", "--out", str(out), "--attempts", "500", "--no-progress", "--log-level", "error",
+                 "--set", "task.place=back", "--set", "policy.fixed=false", "--set", "collect.shard_rows=8"])
+    err = capsys.readouterr().err
+    assert code == 1 and err.count("\n") == 1 and "the disk is full" in err and "--resume" in err
+    monkeypatch.setattr(ds.os, "fsync", real_fsync)
+    assert 0 < validate(out).attempts < 500
