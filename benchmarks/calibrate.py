@@ -33,6 +33,7 @@ from controller.verify import Verifier  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "calibration.json"
 HEURISTIC: dict = {}   # policy overrides for the heuristic rows (--set policy.segment=grey)
+VERIFY: dict = {}      # [verify] overrides (--set verify.require=camera)
 PAPER = {
     ("random", "rg6", "toys"): {"success": 0.389},
     ("random", "rg6", "ycb_l1+ycb_l2"): {"success": 0.272, "collision": 0.262},
@@ -50,7 +51,7 @@ class Trial:
 
     def __init__(self, gripper: str, objects: str, policy: str, world_set: dict, seed: int, num: int):
         self.cfg = sim_config(gripper, objects, policy_type=policy, world=world_set,
-                              policy=dict(HEURISTIC) if policy == "heuristic" else {},
+                              policy=dict(HEURISTIC) if policy == "heuristic" else {}, verify=dict(VERIFY),
                               task={"num_objects": num, "place": "back"}, cell={"seed": seed})
         self.world = PybulletWorld(self.cfg)
         self.world.open()
@@ -81,7 +82,7 @@ class Trial:
             g.release()
             w.home()
         outcome = "success" if verdict.ok else ("dropped" if grip.has_object else "empty")
-        return {"outcome": outcome, "success": verdict.ok, "truth": truth}
+        return {"outcome": outcome, "success": verdict.ok, "truth": truth, "verdict": verdict.as_dict()}
 
 
 def summarise(key, records: list[dict]) -> dict:
@@ -136,12 +137,13 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--rows", nargs="+", default=["clutter", "single"])
     ap.add_argument("--set", dest="sets", action="append", default=[], help="world.key=value")
+    ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args()
     world_set, policy_set = {}, {}
     for text in args.sets:
         key, value = parse_override(text)
         section, _, name = key.partition(".")
-        {"world": world_set, "policy": policy_set}[section][name] = value
+        {"world": world_set, "policy": policy_set, "verify": VERIFY}[section][name] = value
     HEURISTIC.update(policy_set)
     rows, start = [], time.perf_counter()
     if "clutter" in args.rows:
@@ -164,10 +166,10 @@ def main() -> None:
     total = [r for r in rows if r["labelled"]]
     agree = sum(r["label_agreement"] * r["labelled"] for r in total) / max(1, sum(r["labelled"] for r in total))
     print(f"label agrees with ground truth on {100 * agree:.1f}% of labelled attempts; {time.perf_counter() - start:.0f} s")
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps({"schema": "graspcell.bench.calibration/1", "world_overrides": world_set,
-                               "heuristic_overrides": policy_set,
-                               "args": vars(args), "rows": rows, "label_agreement": agree}, indent=2) + "\n")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"schema": "graspcell.bench.calibration/1", "world_overrides": world_set,
+                               "heuristic_overrides": policy_set, "verify_overrides": VERIFY,
+                               "args": {k: str(v) for k, v in vars(args).items()}, "rows": rows, "label_agreement": agree}, indent=2) + "\n")
 
 
 if __name__ == "__main__":

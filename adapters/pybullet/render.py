@@ -16,6 +16,8 @@ from adapters.camera import CameraModel
 
 NEAR_M, FAR_M = 0.1, 3.0
 VERIFY_DISTANCE_M = 0.35
+TIP_BAND_M = 0.02   # the scan reaches this far above the fingertips: a ball pulled up into curled soft
+                    # fingers shows there; the fingers themselves stay under the 40-px blob size
 
 
 class Renderer:
@@ -51,25 +53,26 @@ class Renderer:
         return rgb, depth.astype(np.float32)
 
     def upward(self, tip, yaw: float, px: int, view_m: float, below_m: float, scan_px: int = 48) -> np.ndarray:
-        """Depth-coded grey frame of the fingertip region seen from below (near: dark, nothing:
-        white), an orthographic depth scan from `below_m` under the tips to 0.2 m above them.
-        Depth, not colour, so a white ball shows as well as a dark one (a D435 gives both). Rays,
-        not TinyRenderer: a small upward render sometimes never returned (seen in 1 of ~10 frames)."""
+        """Grey frame of what hangs below the fingertips, seen from under the home pose: an
+        orthographic depth scan from `below_m` under the tips to TIP_BAND_M above them (what of the
+        fingers shows there stays under the label's blob size: a bending finger only rises). Nothing: white
+        (255); something: 0-200, darker nearer the tips. Depth, not colour, so a white ball shows
+        as well as a dark one (a D435 gives both). Rays, not TinyRenderer: a small upward render
+        sometimes never returned."""
         x, y, z = tip
         c, s = math.cos(yaw), math.sin(yaw)
         n = min(px, scan_px)   # scanned at 2.5 mm and enlarged: a coarser sensor, same millimetres
         grid = (np.arange(n) + 0.5) / n * view_m - view_m / 2
         a, b = np.meshgrid(grid, grid)              # a: along the closing direction, b: across
         xs, ys = x + a * c - b * s, y + a * s + b * c
-        lo, hi = z - below_m, z + 0.2
-        starts = np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, lo)], axis=1)
+        starts = np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, z - below_m)], axis=1)
         ends = starts.copy()
-        ends[:, 2] = hi
+        ends[:, 2] = z + TIP_BAND_M
         out = np.empty(xs.size)
         step = 8000   # rayTestBatch takes at most a little over 16k rays per call
         for i in range(0, len(starts), step):
             hits = p.rayTestBatch(starts[i:i + step].tolist(), ends[i:i + step].tolist(), physicsClientId=self.client)
-            out[i:i + step] = [h[2] if h[0] >= 0 else 1.0 for h in hits]
-        frame = np.clip(255.0 * out, 0, 255).astype(np.uint8).reshape(n, n)
+            out[i:i + step] = [200.0 * h[2] if h[0] >= 0 else 255.0 for h in hits]
+        frame = out.astype(np.uint8).reshape(n, n)
         idx = (np.arange(px) * n) // px
         return frame[np.ix_(idx, idx)]

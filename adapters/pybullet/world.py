@@ -218,7 +218,7 @@ class PybulletWorld(World):
                 min(k.width, int(max(us))), min(k.height, int(max(vs))))
 
     def verify_frame(self) -> np.ndarray:
-        """Depth frame of the fingertip region from a camera under the home pose looking up (the
+        """What hangs below the fingertips, scanned from under the home pose looking up (the
         home-pose view of the paper's cell). The tool is at home whenever this is called."""
         return self.renderer.upward(self._home_tip(), self._yaw, self.wcfg.verify_px, self.wcfg.verify_view_m, 0.25)
 
