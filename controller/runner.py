@@ -33,7 +33,7 @@ log = structlog.get_logger("graspcell.runner")
 
 class Runner:
     def __init__(self, cfg: Config, cell: Cell, listeners: list[CycleListener] | None = None,
-                 commands: CommandQueue | None = None):
+                 commands: CommandQueue | None = None, keep_records: bool = True):
         self.cfg = cfg
         self.cell = cell
         self.listeners = list(listeners or [])
@@ -48,7 +48,9 @@ class Runner:
         self.objects_placed = 0
         self.objects_removed = 0
         self.objects_left: int | None = None
+        self.keep_records = keep_records   # off for long collections: the listeners keep what they need
         self.records: list[dict[str, Any]] = []
+        self.attempts_made = 0
         self.trial_tally = Tally()
         self.run_tally = Tally()
         self.summaries: list[dict[str, Any]] = []
@@ -107,7 +109,7 @@ class Runner:
             trial=trial, budget=self.cfg.task.attempts,
             consecutive_failures_limit=c.consecutive_failures_limit,
             consecutive_faults_limit=c.consecutive_faults_limit,
-            attempt_offset=len(self.records),
+            attempt_offset=self.attempts_made,
             listeners=[MachineBridge(self)],
         )
         structlog.contextvars.bind_contextvars(cell=self.cell_id, trial=trial, attempt=None)
@@ -319,7 +321,9 @@ class Runner:
             record = attempt_record(finished, trial=self.trial, gripper=self.gripper_name,
                                     policy=self.policy_name, scene_seed=self.scene_seed,
                                     objects=self.cfg.task.objects)
-            self.records.append(record)
+            self.attempts_made += 1
+            if self.keep_records:
+                self.records.append(record)
             self.trial_tally.add(record)
             self.run_tally.add(record)
             self._emit("on_attempt", self, record)

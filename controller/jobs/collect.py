@@ -107,7 +107,7 @@ def run_cell(cfg: Config, listeners: list[CycleListener], install_signals: bool 
              on_runner: Callable[[Runner], None] | None = None) -> dict[str, Any]:
     """Trials, one after another (a new scene each), until a listener or a signal asks to stop."""
     with Cell(cfg) as cell:
-        runner = Runner(cfg, cell, listeners)
+        runner = Runner(cfg, cell, listeners, keep_records=False)
         if on_runner is not None:
             on_runner(runner)
         restore = _stop_on_signals(runner) if install_signals else None
