@@ -103,3 +103,20 @@ def test_empty_close_is_labelled_empty(cells):
     assert not grip.has_object
     assert not verdict.ok
     assert world.truth()["holding"] is False
+
+
+def test_hot_swap_keeps_the_world_and_place_removes_the_object():
+    cfg = sim_config("rg6", "ycb_l1")
+    with PybulletWorld(cfg) as world:
+        client = None
+        for name in ("rg6", "omni4", "rg6"):
+            gripper = PybulletGripper(cfg, world, name)
+            world.mount(gripper)
+            client = client or world.client
+            assert world.client == client   # the same simulation throughout
+            world._clear_objects()
+            _, grip, _, verdict, truth = _grasp(cfg, world, gripper, "baseball")
+            assert verdict.ok and truth["held"] == ["baseball"]
+            world.place("bin")
+            assert world.objects_left() == 0 and world.object_names() == []
+        assert len(world._bodies) == 2   # rg6 was built once and reused
