@@ -20,8 +20,8 @@ from pathlib import Path
 from adapters.pybullet.grippers import PybulletGripper
 from adapters.pybullet.testing import sim_config
 from adapters.pybullet.world import PybulletWorld
+from controller.config import parse_override
 from controller.registry import policies
-from controller.runner import Runner  # noqa: F401  (the same target conversion is used below)
 from controller.verify import Verifier
 
 OUT = Path(__file__).resolve().parent / "results" / "sim_speed.json"
@@ -39,7 +39,8 @@ def target_of(grasp, obs):
 def bench(gripper: str, objects: str, args) -> dict:
     cfg = sim_config(gripper, objects, policy_type="random",
                      camera={"width": args.width, "height": args.height},
-                     task={"num_objects": args.objects, "place": "back"}, cell={"seed": args.seed})
+                     task={"num_objects": args.objects, "place": "back"}, cell={"seed": args.seed},
+                     world=args.world, verify=args.verify)
     world = PybulletWorld(cfg)
     world.open()
     grip_dev = PybulletGripper(cfg, world, gripper)
@@ -91,16 +92,24 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--grippers", nargs="+", default=["rg6", "omni2", "omni4"])
     ap.add_argument("--sets", nargs="+", default=["toys", "ycb_l1+ycb_l2"])
+    ap.add_argument("--set", dest="sets_kv", action="append", default=[], help="world.key=value or verify.key=value")
+    ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args()
+    args.world, args.verify = {}, {}
+    for text in args.sets_kv:
+        key, value = parse_override(text)
+        section, _, name = key.partition(".")
+        {"world": args.world, "verify": args.verify}[section][name] = value
     rows = [bench(g, s, args) for g in args.grippers for s in args.sets]
     print(f"{'gripper':8} {'objects':15} {'n':>4} {'att/min':>8} {'label=truth':>11}  outcomes")
     for r in rows:
         print(f"{r['gripper']:8} {r['objects']:15} {r['attempts']:4d} {r['attempts_per_min']:8.1f} "
               f"{r['label_agreement'] if r['label_agreement'] is not None else '-':>11}  {r['outcomes']}")
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps({"schema": "graspcell.bench.sim_speed/1", "render": f"{args.width}x{args.height}",
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"schema": "graspcell.bench.sim_speed/1", "render": f"{args.width}x{args.height}",
+                                    "world_overrides": args.world, "verify_overrides": args.verify,
                                "cpu": platform.processor() or platform.machine(), "rows": rows}, indent=2) + "\n")
-    print(f"wrote {OUT}")
+    print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":
