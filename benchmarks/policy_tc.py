@@ -43,7 +43,8 @@ from policy_tc_heuristic import BIN, H, W, scene  # noqa: E402
 def stats(times_s: list[float]) -> dict:
     ms = sorted(1000 * t for t in times_s)
     return {"frames": len(ms), "median_ms": round(statistics.median(ms), 2),
-            "p90_ms": round(ms[math.ceil(0.9 * len(ms)) - 1], 2),  # nearest rank "min_ms": round(ms[0], 2), "max_ms": round(ms[-1], 2)}
+            "p90_ms": round(ms[math.ceil(0.9 * len(ms)) - 1], 2),  # nearest rank
+            "min_ms": round(ms[0], 2), "max_ms": round(ms[-1], 2)}
 
 
 def make_policy(policy: dict, seed: int):

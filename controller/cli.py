@@ -242,6 +242,8 @@ def _train_parser(sub) -> None:
     t.add_argument("--lr", type=float, metavar="LR", help="a constant rate (default: the paper's 1e-4 + 9e-4 exp(-step/1000))")
     t.add_argument("--patience", type=int, default=4, metavar="N", help="stop after N epochs without a lower val loss")
     t.add_argument("--no-augment", action="store_true", help="no rotation/mirror augmentation")
+    t.add_argument("--class-weight", choices=["none", "balanced"], default="none",
+                   help="balanced: successes and failures weigh half the loss each (default: none, the paper's)")
     t.add_argument("--alexnet", metavar="FILE", default="", help="torchvision AlexNet weights for --arch paper (frozen)")
     t.add_argument("--threads", type=int, metavar="N", help="torch threads (default: all cores)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar (one line per epoch only)")
@@ -264,6 +266,7 @@ def _train(args: argparse.Namespace) -> int:
     train_job(args.data, args.out, val_split=args.val_split, epochs=args.epochs, seed=args.seed,
               architecture=args.arch, batch_size=args.batch_size, lr=args.lr, patience=args.patience,
               augment=not args.no_augment, alexnet_weights=args.alexnet, threads=args.threads,
+              class_weight=args.class_weight,
               progress=not args.no_progress)
     return 0
 

@@ -109,3 +109,14 @@ def test_refuses_wrong_alexnet_files(tmp_path, paper):
     torch.save(state, tmp_path / "missing.pth")
     with pytest.raises(ModelFileError, match=r"missing features\.3\.weight"):
         load_alexnet_features(paper, tmp_path / "missing.pth")
+
+
+def test_balanced_class_weights_make_both_classes_weigh_half():
+    from policies.fcn.train import class_weights
+
+    w = class_weights(10, 100)
+    assert torch.allclose(w * torch.tensor([90.0, 10.0]), torch.tensor([50.0, 50.0]))
+    logits = torch.zeros(3, N_BINS, 2, requires_grad=True)
+    masked_loss(logits, torch.tensor([1, 2, 3]), torch.tensor([0.0, 0.0, 1.0]), w).backward()
+    # per sample, a success pulls 9x as hard as a failure when successes are 10%
+    assert torch.isclose(logits.grad[2, 3, 1].abs(), 9 * logits.grad[0, 1, 0].abs(), rtol=1e-5)

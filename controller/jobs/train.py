@@ -37,7 +37,7 @@ def open_datasets(specs: list[str], val_split: float, seed: int):
 
 def train_job(data: list[str], out: str | Path, *, val_split: float = 0.1, epochs: int = 20, seed: int = 0,
               architecture: str = "fast", batch_size: int = 128, lr: float | None = None, patience: int = 4,
-              augment: bool = True, alexnet_weights: str = "", threads: int | None = None,
+              augment: bool = True, alexnet_weights: str = "", threads: int | None = None, class_weight: str = "none",
               progress: bool = True, echo: Callable[[str], None] = print) -> dict[str, Any]:
     """Train and save; returns the sidecar written."""
     from policies.fcn import model as model_file
@@ -50,6 +50,8 @@ def train_job(data: list[str], out: str | Path, *, val_split: float = 0.1, epoch
         raise BadInput(f"--batch-size {batch_size}: must be at least 1")
     if architecture not in ARCHITECTURES:
         raise BadInput(f"--arch {architecture}: allowed: {', '.join(ARCHITECTURES)}")
+    if class_weight not in ("none", "balanced"):
+        raise BadInput(f"--class-weight {class_weight}: allowed: none, balanced")
     if alexnet_weights and architecture != "paper":
         raise BadInput("--alexnet: only the `paper` architecture has an AlexNet backbone; add --arch paper")
     weights = model_file.weights_path(out)
@@ -69,7 +71,8 @@ def train_job(data: list[str], out: str | Path, *, val_split: float = 0.1, epoch
     echo(f"class balance: train {pos_train}/{n_train} successes ({pos_train / n_train:.1%}), "
          f"validation {pos_val}/{n_val} ({pos_val / n_val:.1%})")
     settings = TrainSettings(architecture=architecture, epochs=epochs, batch_size=batch_size, lr=lr, seed=seed,
-                             patience=patience, augment=augment, alexnet_weights=alexnet_weights, threads=threads)
+                             patience=patience, augment=augment, alexnet_weights=alexnet_weights, threads=threads,
+                             class_weight=class_weight)
     start = time.perf_counter()
     result = train(mix, settings, progress=progress, log=echo)
     seconds = time.perf_counter() - start

@@ -39,6 +39,9 @@ class TrainSettings:
     freeze_backbone: bool = False
     alexnet_weights: str = ""
     """A torchvision AlexNet state dict for the `paper` backbone (then frozen, as in the paper)."""
+    class_weight: str = "none"
+    """`balanced`: weight each class's loss by 1 / (2 x its share of the training split), so rare
+    successes count as much as the failures; `none`: the paper's plain cross-entropy."""
     max_steps: int | None = None
     """Stop after this many optimiser steps (benchmarks)."""
     threads: int | None = None
@@ -48,10 +51,18 @@ def paper_lr(step: int) -> float:
     return 1e-4 + 9e-4 * math.exp(-step / 1000.0)
 
 
-def masked_loss(logits: torch.Tensor, bins: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
-    """Cross-entropy of the executed bin's pair only. `logits` (N, 18, 2) or (N, 18, 2, 1, 1)."""
+def masked_loss(logits: torch.Tensor, bins: torch.Tensor, labels: torch.Tensor,
+                weight: torch.Tensor | None = None) -> torch.Tensor:
+    """Cross-entropy of the executed bin's pair only. `logits` (N, 18, 2) or (N, 18, 2, 1, 1);
+    `weight`: optional (fail, success) class weights."""
     pair = executed_pair(logits, bins)
-    return F.cross_entropy(pair, labels.long())
+    return F.cross_entropy(pair, labels.long(), weight=weight)
+
+
+def class_weights(positives: int, total: int) -> torch.Tensor:
+    """(fail, success) weights 1 / (2 x share): both classes weigh half of the loss."""
+    p = min(max(positives / max(total, 1), 1e-3), 1 - 1e-3)
+    return torch.tensor([0.5 / (1 - p), 0.5 / p])
 
 
 def executed_pair(logits: torch.Tensor, bins: torch.Tensor) -> torch.Tensor:
@@ -92,8 +103,10 @@ class TrainResult:
         return {"epoch": b.epoch, "loss": b.val_loss, "accuracy": b.val_acc, "balanced_accuracy": b.val_balanced_acc}
 
 
-def evaluate(net: GraspFCN, mix: DataMix, batch_size: int) -> tuple[float, float, float]:
-    """Validation (loss, accuracy, balanced accuracy) on the executed bins, no augmentation."""
+def evaluate(net: GraspFCN, mix: DataMix, batch_size: int,
+             weight: torch.Tensor | None = None) -> tuple[float, float, float]:
+    """Validation (loss, accuracy, balanced accuracy) on the executed bins, no augmentation;
+    the loss weighted by `weight` as in training."""
     net.eval()
     total, loss_sum, correct = 0, 0.0, 0
     tp = fn = tn = fp = 0
@@ -102,7 +115,7 @@ def evaluate(net: GraspFCN, mix: DataMix, batch_size: int) -> tuple[float, float
                                                  input_px=net.input_px, augment=False):
             pair = executed_pair(net.logits(torch.from_numpy(images)), torch.from_numpy(bins))
             y = torch.from_numpy(labels).long()
-            loss_sum += float(F.cross_entropy(pair, y, reduction="sum"))
+            loss_sum += float(F.cross_entropy(pair, y, weight=weight, reduction="sum"))
             pred = pair.argmax(1)
             correct += int((pred == y).sum())
             total += len(y)
@@ -135,6 +148,9 @@ def train(mix: DataMix, settings: TrainSettings, progress: bool = True, log=None
         sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_lambda=paper_lr)
 
     n_train = mix.count("train")
+    if settings.class_weight not in ("none", "balanced"):
+        raise ValueError(f"class_weight: '{settings.class_weight}'; allowed: none, balanced")
+    weight = class_weights(mix.positives("train"), n_train) if settings.class_weight == "balanced" else None
     steps_per_epoch = max(1, math.ceil(n_train / settings.batch_size))
     history: list[EpochStats] = []
     best_loss, best_epoch, best_state, bad_epochs = math.inf, 0, None, 0
@@ -151,7 +167,7 @@ def train(mix: DataMix, settings: TrainSettings, progress: bool = True, log=None
                 b = torch.from_numpy(bins)
                 y = torch.from_numpy(labels)
                 logits = net.logits(x)
-                loss = masked_loss(logits, b, y)
+                loss = masked_loss(logits, b, y, weight)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
@@ -169,7 +185,7 @@ def train(mix: DataMix, settings: TrainSettings, progress: bool = True, log=None
                     break
             train_s = time.perf_counter() - t0
             busy_s += train_s
-            val_loss, val_acc, val_bal = evaluate(net, mix, settings.batch_size)
+            val_loss, val_acc, val_bal = evaluate(net, mix, settings.batch_size, weight)
             stats = EpochStats(epoch + 1, step, loss_sum / max(count, 1), correct / max(count, 1),
                                val_loss, val_acc, val_bal, time.perf_counter() - t0, opt.param_groups[0]["lr"])
             history.append(stats)
