@@ -81,7 +81,9 @@ class CycleConfig(StrictModel):
 class VerifyConfig(StrictModel):
     """The success label from what a real cell has: gripper width and a frame difference."""
 
-    require: Literal["both", "width", "camera"] = "both"
+    require: Literal["both", "width", "camera"] = "camera"
+    """Which evidence labels a success: the camera (the paper's rule, the default: soft fingers close to
+    their minimum width on a squeezed toy they hold), the gripper width, or both."""
     width_margin_m: float = Field(default=0.003, ge=0)
     """Width above the gripper's closed-on-nothing width that counts as holding something."""
     diff_threshold: int = Field(default=10, ge=1, le=255)

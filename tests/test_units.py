@@ -170,7 +170,7 @@ def test_frame_difference_sees_a_held_object():
     from controller.config import VerifyConfig
     from controller.verify import Verifier
 
-    v = Verifier(VerifyConfig())
+    v = Verifier(VerifyConfig(require="both"))
     before = np.full((96, 96), 128, np.uint8)
     after = before.copy()
     after[20:70, 20:70] = 40
@@ -180,3 +180,4 @@ def test_frame_difference_sees_a_held_object():
     assert v.decide(profile, 0.05, before, after).ok
     assert not v.decide(profile, 0.05, before, small).ok
     assert not v.decide(profile, profile.min_width_m, before, after).ok   # fingers fully closed
+    assert Verifier(VerifyConfig()).decide(profile, profile.min_width_m, before, after).ok  # camera alone
