@@ -199,9 +199,35 @@ def load_urdf_dir(path: Path) -> list[ObjectSpec]:
 
 
 def resolve_set(name: str) -> list[ObjectSpec]:
-    """The objects of `task.objects`: shipped set names joined by `+`, or a user's directory / TOML."""
+    """The objects of `task.objects`: shipped set names joined by `+`, or a user's directory / TOML;
+    any part may pick one object of its set as `<set>:<object>` (`ycb_l1:tennis_ball`)."""
+    return [spec for _, spec in _members(name)]
+
+
+def set_members(name: str) -> list[str]:
+    """Each object of the spec `name` as the spec of that one object, `<set>:<object>`."""
+    return [f"{source}:{spec.name}" for source, spec in _members(name)]
+
+
+def _members(name: str) -> list[tuple[str, ObjectSpec]]:
     if not name or not name.strip():
         raise ConfigError(f"task.objects: empty; allowed: {', '.join(SHIPPED_SETS)}, a '+' combination, or a path")
+    out: list[tuple[str, ObjectSpec]] = []
+    for part in name.split("+"):
+        source, one = part.strip(), ""
+        if ":" in source:
+            source, _, one = source.rpartition(":")
+        specs = _resolve_source(source)
+        if one:
+            specs = [s for s in specs if s.name == one]
+            if not specs:
+                known = ", ".join(s.name for s in _resolve_source(source))
+                raise ConfigError(f"task.objects: '{source}' has no object '{one}'; it has: {known}")
+        out.extend((source, spec) for spec in specs)
+    return out
+
+
+def _resolve_source(name: str) -> list[ObjectSpec]:
     looks_like_path = "/" in name or name.endswith(".toml") or name.startswith(".")
     if looks_like_path:
         path = Path(name).expanduser()
@@ -210,11 +236,7 @@ def resolve_set(name: str) -> list[ObjectSpec]:
         if path.is_file() and path.suffix == ".toml":
             return load_toml_set(path, path.stem)
         raise ConfigError(f"task.objects: '{name}' is neither a directory of URDF files nor a .toml object list")
-    specs: list[ObjectSpec] = []
-    for part in name.split("+"):
-        part = part.strip()
-        if part not in SHIPPED_SETS:
-            raise ConfigError(f"task.objects: unknown set '{part}'; allowed: {', '.join(SHIPPED_SETS)}, "
-                              "a '+' combination, or a path to a directory or .toml list")
-        specs.extend(load_toml_set(CATALOGUE_DIR / f"{part}.toml", part))
-    return specs
+    if name not in SHIPPED_SETS:
+        raise ConfigError(f"task.objects: unknown set '{name}'; allowed: {', '.join(SHIPPED_SETS)}, "
+                          "a '+' combination, or a path to a directory or .toml list")
+    return load_toml_set(CATALOGUE_DIR / f"{name}.toml", name)

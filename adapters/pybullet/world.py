@@ -22,7 +22,7 @@ from adapters.base import Gripper, Motion, Observation, ToolTarget, World
 from adapters.camera import CameraModel, Intrinsics, overhead_pose
 from adapters.pybullet import bodies
 from adapters.pybullet.motion import move_time, trapezoid
-from adapters.pybullet.objects import ObjectSpec, resolve_set
+from adapters.pybullet.objects import ObjectSpec, resolve_set, set_members
 from adapters.pybullet.render import Renderer
 from controller.errors import AdapterError
 
@@ -393,6 +393,9 @@ class PybulletWorld(World):
         out["objects_left"] = self.objects_left()
         out["left_workspace"] = list(self._left_workspace)
         return out
+
+    def set_members(self, objects: str) -> list[str]:
+        return set_members(objects)
 
     # ------------------------------------------------------------ for tests and tools
     def object_names(self) -> list[str]:
