@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import json
 import queue
-from pathlib import Path
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable
 
 from controller.errors import CommandError, ConfigError
+from policies.config import model_path
 
 if TYPE_CHECKING:  # pragma: no cover
     from controller.runner import Runner
@@ -152,7 +152,7 @@ class CommandDesk:
             return {"applies": NEXT_OBSERVE, "gripper": name, "state": state}
         if kind == "policy":
             model = request.args.get("model")
-            if model is not None and not Path(model).expanduser().is_file():
+            if model is not None and not model_path(model).is_file():
                 # checked here so the reply says so; the swap itself would only log its failure
                 raise CommandError(f"policy: model file '{model}' not found on the cell's host")
             cfg = r.cell.check_policy(request.args["name"], model)

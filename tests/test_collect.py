@@ -27,6 +27,9 @@ from tests.conftest import scripted_config
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = ["success", "empty", "dropped", "collision", "success"]
 
+# the dry-run config (scripted world, gripper and policy): the default job is the simulated cell
+SCRIPTED_CONFIG = str(Path(__file__).resolve().parent.parent / "config" / "scripted.toml")
+
 
 def collect_cfg(attempts: int, **extra):
     sections = {"world": {"script": SCRIPT}, "policy": {"fixed": False},
@@ -143,7 +146,7 @@ SLOW = ["--set", "world.real_time=true", "--set", "world.approach_s=0.005", "--s
 
 
 def start_collect(out: Path, attempts: int, *extra: str) -> subprocess.Popen:
-    args = [sys.executable, "-m", "controller.cli", "collect", "--out", str(out), "--attempts", str(attempts),
+    args = [sys.executable, "-m", "controller.cli", "collect", "--config", SCRIPTED_CONFIG, "--out", str(out), "--attempts", str(attempts),
             "--no-progress", "--log-level", "error", "--set", "task.place=back", "--set", "policy.fixed=false",
             "--set", "collect.shard_rows=8", "--set", "cycle.consecutive_failures_limit=50",
             "--set", f"world.script={json.dumps(SCRIPT)}", *SLOW, *extra]
@@ -204,7 +207,7 @@ def test_disk_full_mid_collection_is_one_line_exit_1_and_the_dataset_stays_valid
 
     monkeypatch.setattr(ds.os, "fsync", fsync)
     out = tmp_path / "d"
-    code = main(["collect", "--out", str(out), "--attempts", "500", "--no-progress", "--log-level", "error",
+    code = main(["collect", "--config", SCRIPTED_CONFIG, "--out", str(out), "--attempts", "500", "--no-progress", "--log-level", "error",
                  "--set", "task.place=back", "--set", "policy.fixed=false", "--set", "collect.shard_rows=8"])
     err = capsys.readouterr().err
     assert code == 1 and err.count("\n") == 1 and "the disk is full" in err and "--resume" in err

@@ -25,6 +25,9 @@ pytestmark = pytest.mark.zenoh
 ROOT = Path(__file__).resolve().parent.parent
 REAL_TIME = {"real_time": True, "approach_s": 0.002, "close_s": 0.002, "lift_s": 0.002, "home_s": 0.002, "place_s": 0.002}
 
+# the dry-run config (scripted world, gripper and policy): the default job is the simulated cell
+SCRIPTED_CONFIG = str(Path(__file__).resolve().parent.parent / "config" / "scripted.toml")
+
 
 def test_attempt_messages_round_trip_and_foreign_ones_are_refused():
     row = make_row(3)
@@ -79,7 +82,7 @@ def test_two_workers_interleave_without_loss_or_duplication(tmp_path):
 
 def start_fleet(out: Path, attempts: int, *extra: str) -> subprocess.Popen:
     slow = [f"--set=world.{k}={json.dumps(v)}" for k, v in REAL_TIME.items()]
-    args = [sys.executable, "-m", "controller.cli", "collect", "--out", str(out), "--attempts", str(attempts),
+    args = [sys.executable, "-m", "controller.cli", "collect", "--config", SCRIPTED_CONFIG, "--out", str(out), "--attempts", str(attempts),
             "--workers", "2", "--no-progress", "--log-level", "warning", "--log-format", "json",
             "--set", "task.place=back", "--set", "task.attempts=10", "--set", "policy.fixed=false",
             "--set", "collect.shard_rows=16", "--set", "cycle.consecutive_failures_limit=50",
@@ -176,7 +179,7 @@ def test_a_worker_started_elsewhere_joins_the_recorder_through_its_endpoint(tmp_
         wait_for_rows(out, 10, recorder)
         slow = [f"--set=world.{k}={json.dumps(v)}" for k, v in REAL_TIME.items()]
         remote = subprocess.Popen(
-            [sys.executable, "-m", "controller.cli", "collect", "--worker", "7", "--log-level", "error",
+            [sys.executable, "-m", "controller.cli", "collect", "--config", SCRIPTED_CONFIG, "--worker", "7", "--log-level", "error",
              "--set", f"collect.connect={endpoint}", "--set", "collect.name=fleet-test", "--set", "task.place=back",
              "--set", "task.attempts=10", "--set", "policy.fixed=false", "--set", "cycle.consecutive_failures_limit=50",
              "--set", f"world.script={json.dumps(SCRIPT)}", *slow],

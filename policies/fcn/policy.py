@@ -24,6 +24,7 @@ from controller.errors import ModelFileError
 from policies.angles import N_BINS, bins_to_angles
 from policies.base import Grasp, Policy
 from policies.fcn.config import FcnPolicyConfig  # noqa: F401  (re-exported)
+from policies.config import model_path
 from policies.fcn.model import load_model
 from policies.fcn.network import GraspFCN
 
@@ -58,7 +59,7 @@ class FcnPolicy(Policy):
             raise ModelFileError(f"policy.model: the {self.cfg.type} policy needs a model file; "
                                  "train one with `graspcell train --data DIR --out MODEL`")
         set_threads(self.cfg.threads)
-        self.net, self.sidecar = load_model(self.cfg.model)
+        self.net, self.sidecar = load_model(model_path(self.cfg.model))
         self._train_crop_px = int(self.sidecar["input"]["crop_px"])
         self._train_width = self.sidecar["input"].get("image_width")
         self._fit(None)
