@@ -187,10 +187,11 @@ class BusSession:
     def publisher(self, key: str, *, reliable: bool = True) -> Publisher:
         """`reliable`: BLOCK congestion (state, attempts, summaries); off: DROP (frames)."""
         congestion = zenoh.CongestionControl.BLOCK if reliable else zenoh.CongestionControl.DROP
-        # express=False lets zenoh batch: a put then costs the runner thread ~1/5 of an express one
-        # (benchmarks/bus_latency.py), for a latency that stays well under a millisecond
+        # express: sent at once, not batched. Batching made a put ~2x cheaper for the runner thread
+        # (0.5 against 1.1 ms per attempt) but its p99 latency 3-10 ms; express measured 1.9-2.7 ms
+        # (benchmarks/bus_latency.py, quiet 2-core machine). On a cycle of seconds, latency matters more.
         pub = self.session.declare_publisher(key, congestion_control=congestion,
-                                             reliability=zenoh.Reliability.RELIABLE, express=False)
+                                             reliability=zenoh.Reliability.RELIABLE, express=True)
         self._keep(pub)
         return Publisher(pub, key)
 
