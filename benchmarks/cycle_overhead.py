@@ -6,7 +6,8 @@ Three figures, measured in the same process so that their ratios hold on a noisy
 - machine: the declared state machine alone, one cycle of events per loop (python-statemachine's cost);
 - adapters: the scripted adapter calls of one cycle made directly, no machine, no worker thread;
 - runner: the full cycle — runner, bounded calls on the worker thread, failure memory, verify step,
-  records and summaries, one listener — i.e. what `graspcell run` does per attempt.
+  records and summaries, one listener — i.e. what `graspcell run` does per attempt;
+- runner_pinned: the same with `[cycle] pin_cpu` (runner and worker threads on one CPU).
 Writes benchmarks/results/cycle_overhead.json.
 """
 
@@ -34,8 +35,9 @@ from controller.verify import Verifier  # noqa: E402
 SUCCESS_CYCLE = ["observed", "planned", "reached", "closed", "lifted", "verified_ok", "placed"]
 
 
-def config(cycles: int):
+def config(cycles: int, pin_cpu: int | None = None):
     return build_config({
+        "cycle": {"pin_cpu": pin_cpu},
         "world": {"type": "scripted", "script": ["success"]},
         "gripper": {"type": "scripted"},
         "policy": {"type": "scripted", "fixed": True},
@@ -86,8 +88,8 @@ class Count(CycleListener):
         self.n += 1
 
 
-def bench_runner(cycles: int) -> float:
-    cfg = config(cycles)
+def bench_runner(cycles: int, pin_cpu: int | None = None) -> float:
+    cfg = config(cycles, pin_cpu)
     with Cell(cfg) as cell:
         counter = Count()
         runner = Runner(cfg, cell, [counter])
@@ -108,7 +110,12 @@ def main() -> None:
 
     structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(40))  # warnings off the clock
     figures = {}
-    for name, fn in (("machine", bench_machine), ("adapters", bench_adapters), ("runner", bench_runner)):
+    import os
+
+    pin = min(os.sched_getaffinity(0))
+    benches = (("machine", bench_machine), ("adapters", bench_adapters), ("runner", bench_runner),
+               ("runner_pinned", lambda n: bench_runner(n, pin_cpu=pin)))
+    for name, fn in benches:
         runs = [fn(args.cycles) for _ in range(args.repeats)]
         figures[name] = {"cycles_per_s_median": statistics.median(runs), "cycles_per_s_max": max(runs), "runs": runs}
         print(f"{name:9s} {statistics.median(runs):9.0f} cycles/s (best {max(runs):.0f}, {args.repeats} runs of {args.cycles})")
@@ -116,8 +123,10 @@ def main() -> None:
     per_cycle_ms = 1000 / r
     machine_share = (1000 / figures["machine"]["cycles_per_s_median"]) / per_cycle_ms
     adapter_share = (1000 / figures["adapters"]["cycles_per_s_median"]) / per_cycle_ms
+    pinned = figures["runner_pinned"]["cycles_per_s_median"]
     print(f"runner: {per_cycle_ms:.3f} ms per cycle; machine {100 * machine_share:.0f}% of it, "
-          f"scripted adapter work {100 * adapter_share:.0f}%; target >= 500 cycles/s: {'met' if r >= 500 else 'NOT met'}")
+          f"scripted adapter work {100 * adapter_share:.0f}%; target >= 500 cycles/s: {'met' if r >= 500 else 'NOT met'}"
+          f" (default), {'met' if pinned >= 500 else 'NOT met'} with [cycle] pin_cpu = {pin}")
     doc = {"benchmark": "cycle_overhead", "cycles": args.cycles, "repeats": args.repeats, "figures": figures,
            "runner_ms_per_cycle": per_cycle_ms, "machine_share": machine_share, "adapter_share": adapter_share,
            "target_cycles_per_s": 500, "python": platform.python_version(), "machine": platform.machine()}

@@ -9,6 +9,7 @@ applies), so an adapter is never entered by two threads at once.
 from __future__ import annotations
 
 import itertools
+import os
 import queue
 import threading
 from typing import Any, Callable
@@ -18,8 +19,29 @@ from controller.errors import AdapterError, AdapterTimeout
 _STOP = object()
 
 
+def pin_current_thread(cpu: int | str | None) -> set[int] | None:
+    """Pin the calling thread (not the process) to `cpu` (`auto`: the lowest allowed); returns the
+    mask it had, to restore."""
+    if cpu is None or not hasattr(os, "sched_setaffinity"):
+        return None
+    old = os.sched_getaffinity(0)
+    if cpu == "auto":
+        cpu = min(old)
+    if cpu not in old:
+        from controller.errors import ConfigError
+
+        raise ConfigError(f"cycle.pin_cpu: CPU {cpu} is not available; allowed: {', '.join(map(str, sorted(old)))}")
+    os.sched_setaffinity(0, {cpu})
+    return old
+
+
 class BoundedCaller:
-    def __init__(self, name: str = "adapter-calls"):
+    """`pin_cpu`: run the worker on that CPU. With the runner thread pinned to the same CPU, a
+    hand-off is a switch on one CPU instead of waking an idle one (~0.3 ms on this VM's vCPUs);
+    threads the adapters start inherit the pin (a torch policy would lose its other cores)."""
+
+    def __init__(self, name: str = "adapter-calls", pin_cpu: int | None = None):
+        self._pin_cpu = pin_cpu
         self._requests: queue.SimpleQueue = queue.SimpleQueue()
         self._results: queue.SimpleQueue = queue.SimpleQueue()
         self._ids = itertools.count(1)
@@ -52,6 +74,7 @@ class BoundedCaller:
         self._requests.put(_STOP)
 
     def _work(self) -> None:
+        pin_current_thread(self._pin_cpu)
         while True:
             item = self._requests.get()
             if item is _STOP:

@@ -76,6 +76,10 @@ class CycleConfig(StrictModel):
     failure_memory_angle_deg: float = Field(default=10.0, ge=0, le=90)
     """... and within this angle of it, is not tried again."""
     timeouts: Timeouts = Timeouts()
+    pin_cpu: int | Literal["auto"] | None = None
+    """Pin the runner and adapter-worker threads to this CPU (`auto`: the lowest one allowed): their
+    hand-offs (7 per cycle) then cost a switch on one CPU instead of waking an idle one, ~3x more
+    cycles per second here. Off unless set: threads an adapter starts from the worker inherit the pin."""
 
 
 class VerifyConfig(StrictModel):

@@ -7,6 +7,7 @@ happened to the machine as an event. One machine per trial; listeners see every 
 
 from __future__ import annotations
 
+import os
 import random
 import time
 from itertools import count
@@ -16,7 +17,7 @@ import structlog
 from statemachine.exceptions import TransitionNotAllowed
 
 from adapters.base import Observation, ToolTarget
-from controller.bounded import BoundedCaller
+from controller.bounded import BoundedCaller, pin_current_thread
 from controller.cell import Cell
 from controller.commands import CommandQueue, Request
 from controller.config import Config
@@ -39,7 +40,7 @@ class Runner:
         self.listeners = list(listeners or [])
         self.commands = commands or CommandQueue()
         self.cell_id = cfg.cell.id
-        self.caller = BoundedCaller()
+        self.caller = BoundedCaller(pin_cpu=cfg.cycle.pin_cpu)
         self.verifier = Verifier(cfg.verify)
         self.memory = FailureMemory(cfg.cycle.failure_memory_px, cfg.cycle.failure_memory_angle_deg)
         self.machine: PickCycle | None = None
@@ -84,6 +85,7 @@ class Runner:
     # ------------------------------------------------------------ the run
     def run(self, trials: int = 1, forever: bool = False) -> dict[str, Any]:
         self._emit("on_run_start", self)
+        unpinned = pin_current_thread(self.cfg.cycle.pin_cpu)
         try:
             done_trials = 0
             for trial in count(1):
@@ -93,6 +95,8 @@ class Runner:
                     break
         finally:
             self.caller.close()
+            if unpinned is not None:
+                os.sched_setaffinity(0, unpinned)
         result = self.totals()
         self._emit("on_run_end", self, result)
         return result

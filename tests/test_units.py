@@ -181,3 +181,26 @@ def test_frame_difference_sees_a_held_object():
     assert not v.decide(profile, 0.05, before, small).ok
     assert not v.decide(profile, profile.min_width_m, before, after).ok   # fingers fully closed
     assert Verifier(VerifyConfig()).decide(profile, profile.min_width_m, before, after).ok  # camera alone
+
+
+def test_pinning_moves_only_the_calling_thread_and_says_which_cpus_exist():
+    import os
+
+    from controller.bounded import pin_current_thread
+    from controller.errors import ConfigError
+
+    allowed = os.sched_getaffinity(0)
+    seen = {}
+
+    def pinned_thread():
+        seen["old"] = pin_current_thread("auto")
+        seen["now"] = os.sched_getaffinity(0)
+
+    t = threading.Thread(target=pinned_thread)
+    t.start()
+    t.join()
+    assert seen["old"] == allowed and seen["now"] == {min(allowed)}
+    assert os.sched_getaffinity(0) == allowed          # this thread, and so the process, unchanged
+    with pytest.raises(ConfigError, match="cycle.pin_cpu: CPU 4096 is not available; allowed:"):
+        pin_current_thread(4096)
+    assert pin_current_thread(None) is None
