@@ -40,6 +40,11 @@ def check_invariants(m: PickCycle) -> None:
 @settings(max_examples=300, deadline=None)
 @given(steps, limits)
 def test_invariants_hold_under_any_event_sequence(sequence, lims):
+    drive(sequence, lims, check=True)
+
+
+def drive(sequence, lims, check: bool = False) -> PickCycle:
+    """A machine after `sequence`; refused events must leave the state as it was."""
     budget, k, r = lims
     m = PickCycle(budget=budget, consecutive_failures_limit=k, consecutive_faults_limit=r)
     for event, data in sequence:
@@ -48,19 +53,15 @@ def test_invariants_hold_under_any_event_sequence(sequence, lims):
             m.send(event, **data)
         except TransitionNotAllowed:
             assert m.state == before
-        check_invariants(m)
+        if check:
+            check_invariants(m)
+    return m
 
 
 @settings(max_examples=300, deadline=None)
 @given(steps, limits)
 def test_stop_always_reaches_done(sequence, lims):
-    budget, k, r = lims
-    m = PickCycle(budget=budget, consecutive_failures_limit=k, consecutive_faults_limit=r)
-    for event, data in sequence:
-        try:
-            m.send(event, **data)
-        except TransitionNotAllowed:
-            pass
+    m = drive(sequence, lims)
     if m.state == "done":
         return
     m.send("stop")
