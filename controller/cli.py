@@ -107,7 +107,7 @@ def _load(args: argparse.Namespace, shorthands: dict[str, object]):
     overrides = list(args.overrides)
     for key, value in shorthands.items():
         if value is not None:
-            overrides.append(f"{key}={value}" if not isinstance(value, str) else f"{key}={value}")
+            overrides.append(f"{key}={value}")
     cfg = load_config(args.config, overrides)
     logs.configure(args.log_format or cfg.log.format, args.log_level or cfg.log.level)
     return cfg

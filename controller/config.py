@@ -301,11 +301,11 @@ def _validate(model: type[BaseModel], body: dict[str, Any], section: str, source
     try:
         return model.model_validate(body)
     except ValidationError as exc:
-        raise ConfigError(_describe(exc, model, section, body, source, overridden)) from None
+        raise ConfigError(_describe(exc, model, section, source, overridden)) from None
 
 
-def _describe(exc: ValidationError, model: type[BaseModel], section: str, body: dict[str, Any],
-              source: str, overridden: dict[str, str]) -> str:
+def _describe(exc: ValidationError, model: type[BaseModel], section: str, source: str,
+              overridden: dict[str, str]) -> str:
     err = exc.errors(include_url=False)[0]
     loc = [str(p) for p in err["loc"]]
     key = ".".join([section, *loc])

@@ -22,9 +22,11 @@ from statemachine import State, StateMachine
 
 from adapters.base import Outcome
 
-WORKING = ("idle", "observe", "plan", "approach", "close", "lift", "verify", "place", "reset")
 IN_ATTEMPT = ("approach", "close", "lift", "verify")
-SAFE = ("idle", "observe", "plan", "paused")
+
+#: keyword arguments python-statemachine injects into callbacks; not part of an event's data
+INJECTED_KWARGS = frozenset({"event_data", "model", "transition", "state", "machine", "event", "source",
+                             "target", "previous_configuration", "new_configuration"})
 
 
 @dataclass
@@ -221,7 +223,7 @@ class PickCycle(StateMachine):
             self.consecutive_failures += 1
         if outcome not in (Outcome.TIMEOUT, Outcome.ERROR):
             self.consecutive_faults = 0
-        clean = {k: v for k, v in data.items() if k not in _INJECTED}
+        clean = {k: v for k, v in data.items() if k not in INJECTED_KWARGS}
         self.finished = FinishedAttempt(a.number, a.grasp, outcome, a.t_c_s, a.t_e_s, clean)
 
     def _request_pause(self) -> None:
@@ -251,6 +253,3 @@ class PickCycle(StateMachine):
     def _end_faults(self) -> None:
         self.end_reason = "faults"
 
-
-# keyword arguments python-statemachine injects into callbacks, not part of an event's data
-_INJECTED = frozenset({"event_data", "model", "transition", "state", "machine", "event", "source", "target"})

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from controller.machine import INJECTED_KWARGS
+
 if TYPE_CHECKING:  # pragma: no cover
     from controller.runner import Runner
 
@@ -25,9 +27,6 @@ class CycleListener:
     def on_run_end(self, runner: "Runner", totals: dict[str, Any]) -> None: ...
 
 
-# keyword arguments python-statemachine injects into listener callbacks
-_INJECTED = frozenset({"event_data", "model", "transition", "state", "machine",
-                       "previous_configuration", "new_configuration"})
 
 
 class MachineBridge:
@@ -37,5 +36,5 @@ class MachineBridge:
         self.runner = runner
 
     def after_transition(self, event: str, source: Any, target: Any, **kwargs: Any) -> None:
-        data = {k: v for k, v in kwargs.items() if k not in _INJECTED}
+        data = {k: v for k, v in kwargs.items() if k not in INJECTED_KWARGS}
         self.runner._transitioned(str(event), source.id, target.id, data)
