@@ -96,7 +96,17 @@ def summarise(key, records: list[dict]) -> dict:
             "collision": coll / n if n else 0.0, "collision_ci95": list(wilson(coll, n)),
             "label_agreement": agree / len(labelled) if labelled else None, "labelled": len(labelled),
             "outcomes": {o: sum(r["outcome"] == o for r in records) for o in sorted({r["outcome"] for r in records})},
-            "paper": PAPER.get(key, {})}
+            "per_object": per_object(records), "paper": PAPER.get(key, {})}
+
+
+def per_object(records: list[dict]) -> dict:
+    """Outcome counts of each object (single-object rows; empty for clutter)."""
+    out: dict[str, dict[str, int]] = {}
+    for r in records:
+        if "object" in r:
+            counts = out.setdefault(r["object"], {})
+            counts[r["outcome"]] = counts.get(r["outcome"], 0) + 1
+    return out
 
 
 def clutter(gripper: str, objects: str, attempts: int, world_set: dict, seed: int, per_scene: int) -> list[dict]:

@@ -19,6 +19,9 @@ BIN_INNER = (0.60, 0.40)
 BIN_WALL_H = 0.10
 BIN_WALL_T = 0.012
 PLACE_BIN_XY = (0.0, 0.62)   # beside the pick bin, out of the camera's view at 1 m
+# Rolling (and spinning) friction arm of the softest object, metres: about half the contact patch a
+# plush toy flattens into under its own weight; scaled by softness (rigid objects keep 0.5 mm).
+SOFT_ROLLING_M = 0.01
 
 
 def build_bin(client: int, centre: tuple[float, float], color, friction: float) -> int:
@@ -138,6 +141,10 @@ class BodyFactory:
                       frictionAnchor=1, linearDamping=0.05, angularDamping=0.1)
             if contact is not None:
                 kw.update(contactStiffness=contact[0], contactDamping=contact[1])
+                # a soft body flattens where it rests: the patch resists rolling and spinning (a
+                # plush ball stops where it lands; rigid spheres of the same shape rolled on for
+                # a second after every put-back)
+                kw.update(rollingFriction=SOFT_ROLLING_M * spec.softness, spinningFriction=SOFT_ROLLING_M * spec.softness)
             p.changeDynamics(body, link, physicsClientId=c, **kw)
 
 

@@ -33,9 +33,12 @@ class PybulletWorldConfig(StrictModel):
     collision_force_n: float = Field(default=150.0, gt=0, le=500)
     """Vertical force on the tool during the descent that stops it: the emergency stop (150 N is
     the UR5's default protective-stop force limit)."""
-    execution_error_m: float = Field(default=0.01, ge=0, le=0.05)
-    """Standard deviation of the tool's position error at the grasp, per axis (hand-eye
-    calibration and arm repeatability of a real cell); drawn from the scene seed, recorded in truth."""
+    execution_error_m: float = Field(default=0.02, ge=0, le=0.05)
+    """Standard deviation of the tool's position error at the grasp, per axis: the eye-to-hand
+    calibration of a camera 1 m away, the blob centre's offset from the object's and the arm, which
+    the paper names as what rigid-on-rigid grasps suffer from; drawn from the scene seed, recorded in
+    truth. The one world parameter fitted to the paper's heuristic rows (docs/calibration.md: 1 cm
+    gave rg6 76% on Level-1 against the paper's 54%, 2 cm gives 56%)."""
     execution_error_rad: float = Field(default=0.08, ge=0, le=0.5)
     """Standard deviation of the tool's yaw error at the grasp."""
     depth_error_m: float = Field(default=0.01, ge=0, le=0.05)

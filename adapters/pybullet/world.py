@@ -410,7 +410,7 @@ class PybulletWorld(World):
         if held or self._touching():
             self.step(int(0.15 / self.wcfg.time_step_s))
         self.gripper.reset()
-        self._settle(0.6)
+        self._settle(0.6, still_m_s=0.03)   # as after a put-back: at a few cm/s the next frame is as good
         for body in self._touching_objects():
             if not self._in_bin(body):
                 # wedged between the fully open fingers (a toy longer than the stroke): a cell's
