@@ -31,6 +31,7 @@ PARK = ((3.0, 3.0, 2.0), (0, 0, 0, 1))  # where unmounted grippers wait
 TOOL_MAX_FORCE_N = 400.0           # the arm's constraint on the flange
 WALL_CLEARANCE_M = 0.015          # kept between an open finger and a bin wall: the arm's position error
 FREEZE_MARGIN_M = 0.02            # objects this far beyond the open fingers' reach are static during an attempt
+FLOOR_EDGE_M = 0.005              # the bin region stops this far inside the walls (bin_region)
 START_ABOVE_M = 0.015              # the stepped descent starts this far above what the fingers meet
 
 
@@ -222,7 +223,10 @@ class PybulletWorld(World):
         return self.camera.metres_to_pixels(span_m, self.camera.pose[2, 3])
 
     def bin_region(self) -> tuple[int, int, int, int]:
-        ix, iy = bodies.BIN_INNER[0] / 2, bodies.BIN_INNER[1] / 2
+        """The pixels of the pick bin's floor, less FLOOR_EDGE_M at each side: the edge pixels mix
+        the floor with the walls' shaded faces, and a 1-px line of wall joined any object near the
+        left wall into one blob for the heuristic (its grasp then went to the blob's centre)."""
+        ix, iy = bodies.BIN_INNER[0] / 2 - FLOOR_EDGE_M, bodies.BIN_INNER[1] / 2 - FLOOR_EDGE_M
         us, vs = [], []
         for sx in (-1, 1):
             for sy in (-1, 1):
