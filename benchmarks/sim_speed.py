@@ -49,7 +49,7 @@ def bench(gripper: str, objects: str, args) -> dict:
     verifier = Verifier(cfg.verify)
     outcomes: dict[str, int] = {}
     agree = labelled = 0
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     for k in range(args.attempts):
         if k % args.per_scene == 0:
             world.new_scene(args.seed + k)
@@ -74,10 +74,12 @@ def bench(gripper: str, objects: str, args) -> dict:
                 grip_dev.release()
                 world.home()
         outcomes[outcome] = outcomes.get(outcome, 0) + 1
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     world.close()
     return {"gripper": gripper, "objects": objects, "num_objects": args.objects, "attempts": args.attempts,
             "wall_s": round(wall, 2), "attempts_per_min": round(60 * args.attempts / wall, 1),
+            # CPU time of this process: what one core gives when another job shares the machine
+            "cpu_s": round(cpu, 2), "attempts_per_cpu_min": round(60 * args.attempts / cpu, 1),
             "physics_steps": world.steps, "outcomes": outcomes,
             "label_agreement": round(agree / labelled, 4) if labelled else None}
 
@@ -101,9 +103,10 @@ def main() -> None:
         section, _, name = key.partition(".")
         {"world": args.world, "verify": args.verify}[section][name] = value
     rows = [bench(g, s, args) for g in args.grippers for s in args.sets]
-    print(f"{'gripper':8} {'objects':15} {'n':>4} {'att/min':>8} {'label=truth':>11}  outcomes")
+    print(f"{'gripper':8} {'objects':15} {'n':>4} {'att/min':>8} {'/cpu-min':>8} {'label=truth':>11}  outcomes")
     for r in rows:
         print(f"{r['gripper']:8} {r['objects']:15} {r['attempts']:4d} {r['attempts_per_min']:8.1f} "
+              f"{r['attempts_per_cpu_min']:8.1f} "
               f"{r['label_agreement'] if r['label_agreement'] is not None else '-':>11}  {r['outcomes']}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"schema": "graspcell.bench.sim_speed/1", "render": f"{args.width}x{args.height}",

@@ -29,7 +29,8 @@ from controller.errors import AdapterError
 HOME_XY = (0.0, -0.42)            # beside the pick bin and the table, out of the camera's view
 PARK = ((3.0, 3.0, 2.0), (0, 0, 0, 1))  # where unmounted grippers wait
 TOOL_MAX_FORCE_N = 400.0           # the arm's constraint on the flange
-WALL_CLEARANCE_M = 0.015          # kept between an open finger and a bin wall: the arm's position error
+WALL_CLEARANCE_M = 0.015          # least kept between an open finger and a bin wall
+WALL_CLEARANCE_SIGMAS = 1.5       # ... or this many standard deviations of the arm's position error
 FREEZE_MARGIN_M = 0.02            # objects this far beyond the open fingers' reach are static during an attempt
 FLOOR_EDGE_M = 0.005              # the bin region stops this far inside the walls (bin_region)
 START_ABOVE_M = 0.015              # the stepped descent starts this far above what the fingers meet
@@ -219,7 +220,8 @@ class PybulletWorld(World):
         """The open fingers' outer extent along the closing direction, in pixels at the bin floor."""
         if self.gripper is None:
             return None
-        span_m = self.gripper.profile.stroke_m + 2 * (self.gripper.geom.thickness + WALL_CLEARANCE_M)
+        clearance = max(WALL_CLEARANCE_M, WALL_CLEARANCE_SIGMAS * self.wcfg.execution_error_m)
+        span_m = self.gripper.profile.stroke_m + 2 * (self.gripper.geom.thickness + clearance)
         return self.camera.metres_to_pixels(span_m, self.camera.pose[2, 3])
 
     def bin_region(self) -> tuple[int, int, int, int]:
