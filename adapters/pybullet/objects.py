@@ -87,24 +87,27 @@ class ObjectSpec:
 
 # ------------------------------------------------------------------ toy templates
 # (x, y, z, r) in units of the toy's length; z measured from the centre plane, the toy lies flat.
+# Neighbouring spheres of a limb or a body overlap: a stuffed toy is one continuous body, and a gap
+# between two spheres let the jaws close through the toy (a snake then hung over the closed fingers)
+# and broke its silhouette into blobs each too small for the label.
 _TOYS: dict[str, list[tuple[float, float, float, float]]] = {
     "teddy": [(0, 0, 0, .25), (.36, 0, .02, .17), (.47, .11, .06, .06), (.47, -.11, .06, .06),
               (.05, .27, 0, .09), (.05, -.27, 0, .09), (-.27, .15, -.02, .10), (-.27, -.15, -.02, .10)],
     "bunny": [(0, 0, 0, .22), (.32, 0, .02, .15), (.5, .06, .04, .07), (.62, .07, .05, .055),
               (.5, -.06, .04, .07), (.62, -.07, .05, .055), (-.26, 0, 0, .09)],
     "ball": [(0, 0, 0, .5)],
-    "caterpillar": [(-.4, 0, 0, .1), (-.2, 0, 0, .1), (0, 0, 0, .1), (.2, 0, 0, .1), (.4, 0, .01, .11)],
+    "caterpillar": [(-.4, 0, 0, .115), (-.2, 0, 0, .115), (0, 0, 0, .115), (.2, 0, 0, .115), (.4, 0, .01, .125)],
     "fish": [(-.15, 0, 0, .2), (.1, 0, 0, .22), (.3, 0, 0, .15), (-.4, 0, 0, .1)],
     "octopus": [(0, 0, .08, .25)] + [
         (round(d * math.cos(a), 3), round(d * math.sin(a), 3), -.06, r)
-        for a in [k * math.pi / 3 for k in range(6)] for d, r in ((.32, .07), (.45, .05))],
+        for a in [k * math.pi / 3 for k in range(6)] for d, r in ((.3, .085), (.42, .06))],
     "star": [(0, 0, 0, .18)] + [
         (round(d * math.cos(a), 3), round(d * math.sin(a), 3), 0, r)
-        for a in [k * 2 * math.pi / 5 for k in range(5)] for d, r in ((.28, .1), (.4, .07))],
+        for a in [k * 2 * math.pi / 5 for k in range(5)] for d, r in ((.26, .1), (.38, .07))],
     "duck": [(0, 0, 0, .3), (.3, 0, .2, .18), (.47, 0, .2, .06)],
     "pig": [(0, 0, 0, .32), (.38, 0, .03, .2), (.55, 0, .03, .08),
             (.18, .18, -.2, .07), (.18, -.18, -.2, .07), (-.18, .18, -.2, .07), (-.18, -.18, -.2, .07)],
-    "snake": [(-.5 + i / 7, round(.08 * math.sin(i * 1.3), 3), 0, .06) for i in range(8)],
+    "snake": [(-.5 + i / 10, round(.08 * math.sin(i * 0.91), 3), 0, .065) for i in range(11)],
 }
 
 
