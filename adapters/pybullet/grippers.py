@@ -25,6 +25,7 @@ CLOSE_SPEED_M_S = 0.12     # per jaw (RG6: about 0.1-0.15 m/s)
 OPEN_FORCE_N = 80.0
 MAX_CLOSE_S = 1.2
 STALL_STEPS = 12
+STALL_M = 0.002   # ... the opening changing by less than this over STALL_STEPS steps is a stall
 AIR_MARGIN_M = 0.008   # the stepped close starts this far from the nearest thing in front of a jaw
 # Springs of the soft fingers, N m / rad and N m s / rad. The root carries the load; the distal
 # joints follow it through the gear constraints (CURL is their ratio to the root).
@@ -148,8 +149,10 @@ class PybulletGripper(Gripper):
             widths.append(self.width())
             if widths[-1] <= self.profile.min_width_m + 1e-4:
                 break
-            # stalled: the opening changed by less than a millimetre over the last STALL_STEPS steps
-            if steps > 2 * STALL_STEPS and widths[-STALL_STEPS - 1] - widths[-1] < 0.001:
+            # stalled: the opening changed by less than STALL_M over the last STALL_STEPS steps (closing under
+            # 4 cm/s): the motor goes on squeezing at its force limit through the lift, so the creep
+            # of a compliant toy need not be stepped here
+            if steps > 2 * STALL_STEPS and widths[-STALL_STEPS - 1] - widths[-1] < STALL_M:
                 break
         return Grip(self.width(), free_s + steps * dt + self.wcfg.grip_dwell_s, self.has_object())
 
