@@ -69,6 +69,7 @@ class ToolTarget:
     y_m: float
     z_m: float       # height of the grasp point above the table (top of what is there)
     yaw_rad: float   # direction in which the jaws close, in [0, pi)
+    at_height: bool = False   # z_m is where the fingertips go (a fixed pick height), not a seen top
 
 
 @dataclass(frozen=True)

@@ -15,24 +15,21 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from sim_speed import target_of  # noqa: E402
-
-from adapters.pybullet.grippers import PybulletGripper  # noqa: E402
-from adapters.pybullet.testing import sim_config  # noqa: E402
-from adapters.pybullet.world import PybulletWorld  # noqa: E402
-from controller.config import parse_override  # noqa: E402
-from controller.metrics import wilson  # noqa: E402
-from controller.registry import policies  # noqa: E402
-from controller.verify import Verifier  # noqa: E402
+from adapters.pybullet.grippers import PybulletGripper
+from adapters.pybullet.testing import sim_config
+from adapters.pybullet.world import PybulletWorld
+from controller.config import parse_override
+from controller.metrics import wilson
+from controller.registry import policies
+from controller.verify import Verifier
+from policies.base import tool_target
 
 OUT = Path(__file__).resolve().parent / "results" / "calibration.json"
-HEURISTIC: dict = {}   # policy overrides for the heuristic rows (--set policy.segment=grey)
+HEURISTIC: dict = {}   # policy overrides for the heuristic rows (--set heuristic.segment=grey)
+RANDOM: dict = {}      # policy overrides for the random rows (--set random.pick_height_m=0.03)
 VERIFY: dict = {}      # [verify] overrides (--set verify.require=camera)
 PAPER = {
     ("random", "rg6", "toys"): {"success": 0.389},
@@ -51,7 +48,7 @@ class Trial:
 
     def __init__(self, gripper: str, objects: str, policy: str, world_set: dict, seed: int, num: int):
         self.cfg = sim_config(gripper, objects, policy_type=policy, world=world_set,
-                              policy=dict(HEURISTIC) if policy == "heuristic" else {}, verify=dict(VERIFY),
+                              policy=dict(HEURISTIC if policy == "heuristic" else RANDOM), verify=dict(VERIFY),
                               task={"num_objects": num, "place": "back"}, cell={"seed": seed})
         self.world = PybulletWorld(self.cfg)
         self.world.open()
@@ -67,7 +64,7 @@ class Trial:
         grasps = self.policy.plan(obs).grasps
         if not grasps:
             return {"outcome": "no_grasp", "success": False, "truth": None}
-        motion = w.approach(target_of(grasps[0], obs))
+        motion = w.approach(tool_target(grasps[0], obs, self.cfg.policy.pick_height_m))
         if motion.collided:
             truth = w.truth()
             w.home()
@@ -109,8 +106,9 @@ def per_object(records: list[dict]) -> dict:
     return out
 
 
-def clutter(gripper: str, objects: str, attempts: int, world_set: dict, seed: int, per_scene: int) -> list[dict]:
-    t = Trial(gripper, objects, "random", world_set, seed, 10)
+def clutter(gripper: str, objects: str, attempts: int, world_set: dict, seed: int, per_scene: int,
+            num: int = 10) -> list[dict]:
+    t = Trial(gripper, objects, "random", world_set, seed, num)
     out = []
     for k in range(attempts):
         if k % per_scene == 0:
@@ -143,22 +141,27 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--clutter-attempts", type=int, default=60)
     ap.add_argument("--per-scene", type=int, default=15)
+    ap.add_argument("--clutter-objects", type=int, default=10, help="objects in the bin for the clutter rows")
     ap.add_argument("--per-object", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--rows", nargs="+", default=["clutter", "single"])
-    ap.add_argument("--set", dest="sets", action="append", default=[], help="world.key=value")
+    ap.add_argument("--set", dest="sets", action="append", default=[],
+                    help="world.key=value, heuristic.key=value (or policy.key=value), random.key=value, verify.key=value")
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args()
-    world_set, policy_set = {}, {}
+    world_set = {}
+    sections = {"world": world_set, "heuristic": HEURISTIC, "policy": HEURISTIC, "random": RANDOM, "verify": VERIFY}
     for text in args.sets:
         key, value = parse_override(text)
         section, _, name = key.partition(".")
-        {"world": world_set, "policy": policy_set, "verify": VERIFY}[section][name] = value
-    HEURISTIC.update(policy_set)
+        if section not in sections:
+            ap.error(f"--set {text}: section '{section}'; allowed: {', '.join(sections)}")
+        sections[section][name] = value
     rows, start = [], time.perf_counter()
     if "clutter" in args.rows:
         for g, s in (("rg6", "toys"), ("rg6", "ycb_l1+ycb_l2"), ("omni4", "ycb_l1+ycb_l2")):
-            rows.append(summarise(("random", g, s), clutter(g, s, args.clutter_attempts, world_set, args.seed, args.per_scene)))
+            rows.append(summarise(("random", g, s), clutter(g, s, args.clutter_attempts, world_set, args.seed, args.per_scene,
+                                                                   args.clutter_objects)))
     if "single" in args.rows:
         for g in ("rg6", "omni4", "omni2"):
             for s in ("ycb_l1", "ycb_l2"):
@@ -178,7 +181,7 @@ def main() -> None:
     print(f"label agrees with ground truth on {100 * agree:.1f}% of labelled attempts; {time.perf_counter() - start:.0f} s")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"schema": "graspcell.bench.calibration/1", "world_overrides": world_set,
-                               "heuristic_overrides": policy_set, "verify_overrides": VERIFY,
+                               "heuristic_overrides": HEURISTIC, "random_overrides": RANDOM, "verify_overrides": VERIFY,
                                "args": {k: str(v) for k, v in vars(args).items()}, "rows": rows, "label_agreement": agree}, indent=2) + "\n")
 
 

@@ -23,17 +23,9 @@ from adapters.pybullet.world import PybulletWorld
 from controller.config import parse_override
 from controller.registry import policies
 from controller.verify import Verifier
+from policies.base import tool_target
 
 OUT = Path(__file__).resolve().parent / "results" / "sim_speed.json"
-
-
-def target_of(grasp, obs):
-    from adapters.base import ToolTarget
-
-    cam = obs.camera
-    depth = obs.depth_at(grasp.u, grasp.v, default_m=cam.pose[2, 3])
-    x, y, z = cam.pixel_to_table(grasp.u, grasp.v, depth)
-    return ToolTarget(x, y, z, cam.image_angle_to_yaw(grasp.angle))
 
 
 def bench(gripper: str, objects: str, args) -> dict:
@@ -56,7 +48,7 @@ def bench(gripper: str, objects: str, args) -> dict:
         obs = world.capture()
         before = world.verify_frame()
         grasp = policy.plan(obs).grasps[0]
-        motion = world.approach(target_of(grasp, obs))
+        motion = world.approach(tool_target(grasp, obs, cfg.policy.pick_height_m))
         if motion.collided:
             outcome = "collision"
             world.home()

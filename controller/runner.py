@@ -28,6 +28,7 @@ from controller.machine import PickCycle
 from controller.metrics import Tally
 from controller.records import ChosenGrasp, attempt_record, trial_summary
 from controller.verify import Verifier
+from policies.base import tool_target
 
 log = structlog.get_logger("graspcell.runner")
 
@@ -246,10 +247,7 @@ class Runner:
 
     # ------------------------------------------------------------ helpers
     def _target(self, grasp, obs: Observation) -> ToolTarget:
-        cam = obs.camera
-        depth = obs.depth_at(grasp.u, grasp.v, default_m=cam.pose[2, 3])
-        x, y, z = cam.pixel_to_table(grasp.u, grasp.v, depth)
-        return ToolTarget(x, y, z, cam.image_angle_to_yaw(grasp.angle))
+        return tool_target(grasp, obs, self.cfg.policy.pick_height_m)
 
     def _apply_swaps(self) -> None:
         if self._pending_gripper is not None:

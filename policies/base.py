@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adapters.base import Observation
+from adapters.base import Observation, ToolTarget
 
 
 @dataclass(frozen=True)
@@ -41,6 +41,19 @@ def fingers_in_bin(grasp: Grasp, observation: Observation) -> bool:
     if span is None or region is None:
         return True
     return bool(open_fingers_inside(grasp.u, grasp.v, grasp.angle, span, region))
+
+
+def tool_target(grasp: Grasp, observation: Observation, pick_height_m: float | None = None) -> ToolTarget:
+    """Where the tool goes for `grasp`: the table point seen at its pixel (depth there, or the
+    camera's distance to the table where depth is missing) and the jaws' yaw; with
+    `pick_height_m`, the fingertips go to that height instead (x, y still from the point seen)."""
+    cam = observation.camera
+    depth = observation.depth_at(grasp.u, grasp.v, default_m=cam.pose[2, 3])
+    x, y, z = cam.pixel_to_table(grasp.u, grasp.v, depth)
+    yaw = cam.image_angle_to_yaw(grasp.angle)
+    if pick_height_m is not None:
+        return ToolTarget(x, y, pick_height_m, yaw, at_height=True)
+    return ToolTarget(x, y, z, yaw)
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,11 @@ class PolicyConfig(StrictModel):
     """Explore: choose uniformly among the k best grasps instead of always the best."""
     seed: int | None = Field(default=None, ge=0)
     """Seed of the policy's own randomness; default: the cell's seed."""
+    pick_height_m: float | None = Field(default=None, ge=0, le=0.5)
+    """Send the fingertips to this height above the bin floor at every grasp, whatever the camera
+    sees there, as the paper's code did (DeepClaw picks at a constant z per task: 4 cm in its
+    robot frame for random collection, 2.5 cm for the heuristic). Default: below the top seen at the
+    grasp point by the world's insertion depth."""
 
 
 SHIPPED_ROOT = Path(__file__).resolve().parent.parent

@@ -57,6 +57,11 @@ class HeuristicPolicyConfig(PolicyConfig):
     """`colour`: a channel this far from the bin's median colour makes a pixel an object."""
     min_height_m: float = Field(default=0.01, gt=0, le=0.5)
     """`depth`: a pixel this much nearer than the bin floor is an object."""
+    edge: Literal["short", "rect_angle"] = "short"
+    """Which side of the rectangle the jaws close along: `short` (the paper's text) or `rect_angle`
+    (the paper's code: DeepClaw's cv2ClawMachine sends minAreaRect's own angle as the tool's yaw,
+    which in the OpenCV 3 of the time is the side at an image angle in [-90, 0) degrees: the short
+    side for about half of all orientations, the long one otherwise)."""
 
     @model_validator(mode="after")
     def _areas_ordered(self) -> "HeuristicPolicyConfig":
@@ -93,6 +98,8 @@ class HeuristicPolicy(Policy):
         grasps = []
         for area, corners in blobs:
             (cu, cv_), angle, aspect = across_short_edge(corners)
+            if self.cfg.edge == "rect_angle":
+                angle = opencv3_rect_angle(corners)
             score = area / largest
             if aspect > self.cfg.square_aspect:
                 score *= self.cfg.square_score
@@ -145,3 +152,14 @@ def across_short_edge(corners: np.ndarray) -> tuple[tuple[float, float], float, 
     angle = math.atan2(short[1], short[0]) % math.pi
     centre = p.mean(axis=0)
     return (float(centre[0]), float(centre[1])), angle, (ls / ll if ll > 0 else 1.0)
+
+
+def opencv3_rect_angle(corners: np.ndarray) -> float:
+    """The image angle in [0, pi) of the side OpenCV 3's minAreaRect reported its angle for: the
+    side whose direction lies in [-90, 0) degrees, i.e. [pi/2, pi) modulo pi."""
+    p = np.asarray(corners, dtype=float)
+    for a, b in ((p[0], p[1]), (p[1], p[2])):
+        angle = math.atan2(b[1] - a[1], b[0] - a[0]) % math.pi
+        if angle >= math.pi / 2:
+            return angle
+    return math.pi / 2   # sides along the axes: OpenCV 3 reported -90 degrees

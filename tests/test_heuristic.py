@@ -67,6 +67,17 @@ def test_short_edge_at_the_angles_where_opencv_conventions_differ(angle):
         assert angle_gap_deg(g.angle, short_dir) < 1.5
 
 
+@settings(max_examples=60, deadline=None)
+@given(angle=st.floats(2, 178, allow_nan=False).filter(lambda a: abs(a - 90) > 2))
+def test_rect_angle_closes_along_the_side_opencv3_reported(angle):
+    # the paper's code: the side at an image angle in [-90, 0) degrees (i.e. [90, 180) modulo 180),
+    # the short one when the long side lies in [0, 90), the long one otherwise
+    g = policy(edge="rect_angle").rank(observe(frame([((640, 360), (240, 80), angle)])))[0]
+    long_dir, short_dir = math.radians(angle), math.radians(angle + 90)
+    expected = short_dir if angle < 90 else long_dir
+    assert angle_gap_deg(g.angle, expected) < 1.5
+
+
 def test_across_short_edge_needs_no_angle_convention():
     corners = np.array([[0, 0], [10, 0], [10, 40], [0, 40]], float)  # 10 wide along u, 40 along v
     (cu, cv_), angle, aspect = across_short_edge(corners)

@@ -145,3 +145,12 @@ def test_hot_swap_keeps_the_world_and_place_removes_the_object():
             world.place("bin")
             assert world.objects_left() == 0 and world.object_names() == []
         assert len(world._bodies) == 2   # rg6 was built once and reused
+
+
+def test_a_fixed_pick_height_sends_the_fingertips_there(cells):
+    cfg, world, gripper = cells("rg6", exact=True)
+    world.approach(ToolTarget(0.0, 0.0, 0.03, 0.0, at_height=True))
+    assert abs(world._tool_pos[2] - 0.03) < 1e-6        # no insertion below it
+    world.home()
+    world.approach(ToolTarget(0.0, 0.0, 0.0, 0.0))       # the seen floor: insertion, floored
+    assert abs(world._tool_pos[2] - cfg.world.floor_clearance_m) < 1e-6

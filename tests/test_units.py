@@ -1,4 +1,4 @@
-"""Small pieces: metrics, the camera model, bounded calls, the registries, the verify step."""
+"""Small pieces: metrics, the camera model, bounded calls, the registries, the verify step, grasp targets."""
 
 from __future__ import annotations
 
@@ -13,11 +13,13 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from adapters.base import Observation
 from adapters.camera import CameraModel, Intrinsics, overhead_pose
 from controller.bounded import BoundedCaller
 from controller.errors import AdapterError, AdapterTimeout, UnknownAdapter
 from controller.metrics import mpph, totals, wilson
 from controller.registry import Registry, policies, worlds
+from policies.base import Grasp, tool_target
 
 
 # ----------------------------------------------------------------- metrics
@@ -204,3 +206,16 @@ def test_pinning_moves_only_the_calling_thread_and_says_which_cpus_exist():
     with pytest.raises(ConfigError, match="cycle.pin_cpu: CPU 4096 is not available; allowed:"):
         pin_current_thread(4096)
     assert pin_current_thread(None) is None
+
+
+def test_tool_target_goes_below_the_seen_top_or_to_a_fixed_pick_height():
+    cam = CameraModel(Intrinsics.d435().scaled(640, 360), overhead_pose(1.0))
+    depth = np.full((360, 640), 0.9, np.float32)           # a surface 10 cm above the table
+    obs = Observation(np.zeros((360, 640, 3), np.uint8), depth, cam)
+    u, v, _ = cam.table_to_pixel(0.05, -0.02, 0.1)
+    seen = tool_target(Grasp(u, v, 0.3), obs)
+    assert (round(seen.x_m, 4), round(seen.y_m, 4), round(seen.z_m, 4)) == (0.05, -0.02, 0.1)
+    assert not seen.at_height
+    fixed = tool_target(Grasp(u, v, 0.3), obs, pick_height_m=0.025)
+    assert (fixed.x_m, fixed.y_m, fixed.yaw_rad) == (seen.x_m, seen.y_m, seen.yaw_rad)
+    assert fixed.z_m == 0.025 and fixed.at_height

@@ -249,9 +249,12 @@ class PybulletWorld(World):
         w, g = self.wcfg, self.gripper
         error = (self._exec_rng.gauss(0, w.execution_error_m), self._exec_rng.gauss(0, w.execution_error_m),
                  self._exec_rng.gauss(0, w.execution_error_rad), self._exec_rng.gauss(0, w.depth_error_m))
+        if target.at_height:   # a fixed pick height: no camera depth in it, and the arm's own z is exact
+            error = error[:3] + (0.0,)
         target = ToolTarget(target.x_m + error[0], target.y_m + error[1], target.z_m + error[3],
-                            (target.yaw_rad + error[2]) % math.pi)
-        tip_z = max(target.z_m - w.insertion_m, w.floor_clearance_m)
+                            (target.yaw_rad + error[2]) % math.pi, target.at_height)
+        below = 0.0 if target.at_height else w.insertion_m
+        tip_z = max(target.z_m - below, w.floor_clearance_m)
         above = (target.x_m, target.y_m, max(tip_z + 0.10, bodies.BIN_WALL_H + 0.10))
         t = self._free_move(above)
         self._truth = {}
