@@ -142,6 +142,7 @@ def main() -> None:
     ap.add_argument("--clutter-attempts", type=int, default=60)
     ap.add_argument("--per-scene", type=int, default=15)
     ap.add_argument("--clutter-objects", type=int, default=10, help="objects in the bin for the clutter rows")
+    ap.add_argument("--clutter-ycb", default="ycb_l1+ycb_l2", help="the YCB set of the clutter rows")
     ap.add_argument("--per-object", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--rows", nargs="+", default=["clutter", "single"])
@@ -159,7 +160,7 @@ def main() -> None:
         sections[section][name] = value
     rows, start = [], time.perf_counter()
     if "clutter" in args.rows:
-        for g, s in (("rg6", "toys"), ("rg6", "ycb_l1+ycb_l2"), ("omni4", "ycb_l1+ycb_l2")):
+        for g, s in (("rg6", "toys"), ("rg6", args.clutter_ycb), ("omni4", args.clutter_ycb)):
             rows.append(summarise(("random", g, s), clutter(g, s, args.clutter_attempts, world_set, args.seed, args.per_scene,
                                                                    args.clutter_objects)))
     if "single" in args.rows:
