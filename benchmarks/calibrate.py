@@ -147,7 +147,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--rows", nargs="+", default=["clutter", "single"])
     ap.add_argument("--set", dest="sets", action="append", default=[],
-                    help="world.key=value, heuristic.key=value (or policy.key=value), random.key=value, verify.key=value")
+                    help="world.key=value, heuristic.key=value (or policy.key=value), random.key=value, "
+                         "verify.key=value")
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args()
     world_set = {}
@@ -161,8 +162,8 @@ def main() -> None:
     rows, start = [], time.perf_counter()
     if "clutter" in args.rows:
         for g, s in (("rg6", "toys"), ("rg6", args.clutter_ycb), ("omni4", args.clutter_ycb)):
-            rows.append(summarise(("random", g, s), clutter(g, s, args.clutter_attempts, world_set, args.seed, args.per_scene,
-                                                                   args.clutter_objects)))
+            records = clutter(g, s, args.clutter_attempts, world_set, args.seed, args.per_scene, args.clutter_objects)
+            rows.append(summarise(("random", g, s), records))
     if "single" in args.rows:
         for g in ("rg6", "omni4", "omni2"):
             for s in ("ycb_l1", "ycb_l2"):

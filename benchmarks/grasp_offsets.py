@@ -65,8 +65,8 @@ def main() -> None:
                 ap.error(f"--objects: '{obj}' is not in ycb_l1+ycb_l2; allowed: {', '.join(specs)}")
             outcomes = [attempt(world, gripper, specs[obj], mm / 1000) for mm in args.offsets_mm]
             rows.append({"gripper": name, "object": obj, "offsets_mm": args.offsets_mm, "outcomes": outcomes})
-            print(f"{name:6} {obj:16} " + " ".join(f"{mm:+4.0f}:{CODES[o]}" for mm, o in zip(args.offsets_mm, outcomes)),
-                  flush=True)
+            cells = " ".join(f"{mm:+4.0f}:{CODES[o]}" for mm, o in zip(args.offsets_mm, outcomes))
+            print(f"{name:6} {obj:16} {cells}", flush=True)
         world.close()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"schema": "graspcell.bench.grasp_offsets/1", "rows": rows}, indent=2) + "\n")

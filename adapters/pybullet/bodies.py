@@ -144,7 +144,8 @@ class BodyFactory:
                 # a soft body flattens where it rests: the patch resists rolling and spinning (a
                 # plush ball stops where it lands; rigid spheres of the same shape rolled on for
                 # a second after every put-back)
-                kw.update(rollingFriction=SOFT_ROLLING_M * spec.softness, spinningFriction=SOFT_ROLLING_M * spec.softness)
+                arm = SOFT_ROLLING_M * spec.softness
+                kw.update(rollingFriction=arm, spinningFriction=arm)
             p.changeDynamics(body, link, physicsClientId=c, **kw)
 
 
