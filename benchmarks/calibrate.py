@@ -7,8 +7,9 @@ Rows (each as the paper ran it): random grasps in clutter (10 objects, collectio
 picked goes back) with rg6 on toys, rg6 on YCB, omni4 on YCB; the heuristic on single objects
 (each object alone, `--per-object` attempts, re-dropped from a seed each time) with rg6, omni4
 and omni2 on Level-1 and Level-2. Every attempt goes through the same calls and label as the pick
-cycle. Prints simulator beside paper with 95% Wilson intervals and the label's agreement with ground
-truth; writes benchmarks/results/calibration.json with the world config it ran.
+cycle. Shows a progress bar on stderr (attempts/s, ETA); prints simulator beside paper with 95%
+Wilson intervals and the label's agreement with ground truth; writes
+benchmarks/results/calibration.json with the world config it ran.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import time
 from pathlib import Path
 
 from adapters.pybullet.grippers import PybulletGripper
+from adapters.pybullet.objects import resolve_set
 from adapters.pybullet.testing import sim_config
 from adapters.pybullet.world import PybulletWorld
 from controller.config import parse_override
@@ -106,19 +108,24 @@ def per_object(records: list[dict]) -> dict:
     return out
 
 
+def _quiet(_n: int = 1) -> None:
+    pass
+
+
 def clutter(gripper: str, objects: str, attempts: int, world_set: dict, seed: int, per_scene: int,
-            num: int = 10) -> list[dict]:
+            num: int = 10, advance=_quiet) -> list[dict]:
     t = Trial(gripper, objects, "random", world_set, seed, num)
     out = []
     for k in range(attempts):
         if k % per_scene == 0:
             t.world.new_scene(seed + k)
         out.append(t.attempt())
+        advance()
     t.world.close()
     return out
 
 
-def single(gripper: str, objects: str, per_object: int, world_set: dict, seed: int) -> list[dict]:
+def single(gripper: str, objects: str, per_object: int, world_set: dict, seed: int, advance=_quiet) -> list[dict]:
     t = Trial(gripper, objects, "heuristic", world_set, seed, 1)
     everything = list(t.world.specs)
     out = []
@@ -129,8 +136,39 @@ def single(gripper: str, objects: str, per_object: int, world_set: dict, seed: i
             rec = t.attempt()
             rec["object"] = spec.name
             out.append(rec)
+            advance()
     t.world.close()
     return out
+
+
+class Bar:
+    """A rich progress bar on stderr over every attempt of the run: the row, done/total, attempts/s, ETA."""
+
+    def __init__(self, total: int):
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        self._progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                  TextColumn("{task.fields[rate]}"), TextColumn("ETA"), TimeRemainingColumn(),
+                                  console=Console(stderr=True), transient=True)
+        self._task = self._progress.add_task("calibrate", total=total, rate="")
+        self._start = time.perf_counter()
+        self._done = 0
+
+    def row(self, name: str) -> None:
+        self._progress.update(self._task, description=name)
+
+    def advance(self, n: int = 1) -> None:
+        self._done += n
+        rate = self._done / max(time.perf_counter() - self._start, 1e-9)
+        self._progress.update(self._task, advance=n, rate=f"{rate:.1f} att/s")
+
+    def __enter__(self) -> "Bar":
+        self._progress.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._progress.stop()
 
 
 def agreement(row: dict) -> str:
@@ -160,16 +198,19 @@ def main() -> None:
             ap.error(f"--set {text}: section '{section}'; allowed: {', '.join(sections)}")
         sections[section][name] = value
     rows, start = [], time.perf_counter()
-    if "clutter" in args.rows:
-        for g, s in (("rg6", "toys"), ("rg6", args.clutter_ycb), ("omni4", args.clutter_ycb)):
-            records = clutter(g, s, args.clutter_attempts, world_set, args.seed, args.per_scene, args.clutter_objects)
+    clutter_rows = (("rg6", "toys"), ("rg6", args.clutter_ycb), ("omni4", args.clutter_ycb)) if "clutter" in args.rows else ()
+    single_rows = (("rg6", "ycb_l1"), ("rg6", "ycb_l2"), ("omni4", "ycb_l1"), ("omni4", "ycb_l2"),
+                   ("omni2", "ycb_l1")) if "single" in args.rows else ()
+    total = len(clutter_rows) * args.clutter_attempts + sum(len(resolve_set(s)) * args.per_object for _, s in single_rows)
+    with Bar(total) as bar:
+        for g, s in clutter_rows:
+            bar.row(f"random {g} {s}")
+            records = clutter(g, s, args.clutter_attempts, world_set, args.seed, args.per_scene, args.clutter_objects,
+                              bar.advance)
             rows.append(summarise(("random", g, s), records))
-    if "single" in args.rows:
-        for g in ("rg6", "omni4", "omni2"):
-            for s in ("ycb_l1", "ycb_l2"):
-                if g == "omni2" and s == "ycb_l2":
-                    continue
-                rows.append(summarise(("heuristic", g, s), single(g, s, args.per_object, world_set, args.seed)))
+        for g, s in single_rows:
+            bar.row(f"heuristic {g} {s}")
+            rows.append(summarise(("heuristic", g, s), single(g, s, args.per_object, world_set, args.seed, bar.advance)))
     print(f"{'procedure':34} {'n':>4} {'sim success [95% CI]':>24} {'paper':>6} {'collision':>10} {'label=truth':>11}")
     for r in rows:
         lo, hi = r["success_ci95"]
