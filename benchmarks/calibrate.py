@@ -24,6 +24,7 @@ from adapters.pybullet.objects import resolve_set
 from adapters.pybullet.testing import sim_config
 from adapters.pybullet.world import PybulletWorld
 from controller.config import parse_override
+from controller.jobs.collect import rate_column
 from controller.metrics import wilson
 from controller.registry import policies
 from controller.verify import Verifier
@@ -149,19 +150,15 @@ class Bar:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
         self._progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                                  TextColumn("{task.fields[rate]}"), TextColumn("ETA"), TimeRemainingColumn(),
+                                  rate_column(), TextColumn("ETA"), TimeRemainingColumn(),
                                   console=Console(stderr=True), transient=True)
-        self._task = self._progress.add_task("calibrate", total=total, rate="")
-        self._start = time.perf_counter()
-        self._done = 0
+        self._task = self._progress.add_task("calibrate", total=total)
 
     def row(self, name: str) -> None:
         self._progress.update(self._task, description=name)
 
     def advance(self, n: int = 1) -> None:
-        self._done += n
-        rate = self._done / max(time.perf_counter() - self._start, 1e-9)
-        self._progress.update(self._task, advance=n, rate=f"{rate:.1f} att/s")
+        self._progress.update(self._task, advance=n)
 
     def __enter__(self) -> "Bar":
         self._progress.start()

@@ -19,11 +19,10 @@ import pybullet as p
 
 from adapters.base import ToolTarget
 from adapters.pybullet.grippers import PybulletGripper
-from adapters.pybullet.testing import sim_config
+from adapters.pybullet.testing import EXACT_ARM, sim_config
 from adapters.pybullet.world import PybulletWorld
 
 OUT = Path(__file__).resolve().parent / "results" / "grasp_offsets.json"
-EXACT = {"execution_error_m": 0.0, "execution_error_rad": 0.0, "depth_error_m": 0.0}
 CODES = {"success": "S", "dropped": "d", "empty": "e", "collision": "C"}
 
 
@@ -54,7 +53,7 @@ def main() -> None:
     args = ap.parse_args()
     rows = []
     for name in args.grippers:
-        cfg = sim_config(name, "ycb_l1+ycb_l2", world=EXACT, task={"num_objects": 1})
+        cfg = sim_config(name, "ycb_l1+ycb_l2", world=EXACT_ARM, task={"num_objects": 1})
         world = PybulletWorld(cfg)
         world.open()
         gripper = PybulletGripper(cfg, world, name)

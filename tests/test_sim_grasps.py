@@ -9,12 +9,11 @@ pytest.importorskip("pybullet")
 
 from adapters.base import ToolTarget  # noqa: E402
 from adapters.pybullet.grippers import PybulletGripper  # noqa: E402
-from adapters.pybullet.testing import sim_config  # noqa: E402
+from adapters.pybullet.testing import EXACT_ARM, sim_config  # noqa: E402
 from adapters.pybullet.world import PybulletWorld  # noqa: E402
 from controller.verify import Verifier  # noqa: E402
 
 pytestmark = pytest.mark.sim
-EXACT = {"execution_error_m": 0.0, "execution_error_rad": 0.0, "depth_error_m": 0.0}   # the arm goes where it is sent
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +24,7 @@ def cells():
     def get(name: str, exact: bool = False):
         """`exact`: no execution error, the fingers go exactly where they are sent."""
         if (name, exact) not in made:
-            errors = EXACT if exact else {}
+            errors = EXACT_ARM if exact else {}
             cfg = sim_config(name, "ycb_l1+ycb_l2", world=errors)
             world = PybulletWorld(cfg)
             world.open()
@@ -131,7 +130,7 @@ def test_empty_close_is_labelled_empty(cells):
 
 
 def test_hot_swap_keeps_the_world_and_place_removes_the_object():
-    cfg = sim_config("rg6", "ycb_l1", world=EXACT)
+    cfg = sim_config("rg6", "ycb_l1", world=EXACT_ARM)
     with PybulletWorld(cfg) as world:
         client = None
         for name in ("rg6", "omni4", "rg6"):

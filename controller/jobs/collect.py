@@ -153,7 +153,7 @@ class CollectProgress:
         self.successes = successes
         self._progress = Progress(
             TextColumn("collect"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[ok]} ok"),
-            _rate_column(), TextColumn("ETA"), TimeRemainingColumn(),
+            rate_column(), TextColumn("ETA"), TimeRemainingColumn(),
             console=Console(stderr=True), disable=not enabled,
         )
         self._task = self._progress.add_task("collect", total=target, completed=have, ok=successes, start=have)
@@ -170,8 +170,9 @@ class CollectProgress:
         self._progress.stop()
 
 
-def _rate_column():
-    """Attempts per second of this session (not counting what a resumed dataset already held)."""
+def rate_column():
+    """A rich column: attempts per second of this session (not counting a task's `start` field, what
+    a resumed dataset already held)."""
     from rich.progress import ProgressColumn
     from rich.text import Text
 
