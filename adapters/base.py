@@ -7,106 +7,14 @@ on those reports. Lifecycle: construct (no I/O), `open()`, use, `close()`; both 
 
 from __future__ import annotations
 
-import enum
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from adapters.camera import CameraModel
-
-
-class Outcome(str, enum.Enum):
-    """How one grasp attempt ended; exactly one per attempt."""
-
-    SUCCESS = "success"      # verified holding an object at home
-    EMPTY = "empty"          # fingers closed on nothing
-    DROPPED = "dropped"      # closed on something, lost it before verify
-    COLLISION = "collision"  # the force guard stopped the approach
-    TIMEOUT = "timeout"      # an adapter call overran its state's bound during the attempt
-    ERROR = "error"          # an adapter call raised during the attempt
-
-    @property
-    def is_success(self) -> bool:
-        return self is Outcome.SUCCESS
-
-
-@dataclass
-class Observation:
-    """One camera frame with what is needed to turn its pixels into table coordinates."""
-
-    rgb: np.ndarray                    # H x W x 3 uint8
-    depth: np.ndarray | None           # H x W float32, metres along the optical axis
-    camera: CameraModel
-    bin_region: tuple[int, int, int, int] | None = None  # u0, v0, u1, v1: where grasps may go
-    frame_id: int = 0
-    open_span_px: float | None = None  # outer extent of the mounted gripper's open fingers along the
-                                       # closing direction, in pixels at the bin floor; None: unknown
-
-    @property
-    def height(self) -> int:
-        return int(self.rgb.shape[0])
-
-    @property
-    def width(self) -> int:
-        return int(self.rgb.shape[1])
-
-    def depth_at(self, u: float, v: float, default_m: float) -> float:
-        if self.depth is None:
-            return default_m
-        ui = int(np.clip(round(u), 0, self.width - 1))
-        vi = int(np.clip(round(v), 0, self.height - 1))
-        d = float(self.depth[vi, ui])
-        return d if np.isfinite(d) and d > 0 else default_m
-
-
-@dataclass(frozen=True)
-class ToolTarget:
-    """Where the tool should close: a point on the table frame and the closing direction's yaw."""
-
-    x_m: float
-    y_m: float
-    z_m: float       # height of the grasp point above the table (top of what is there)
-    yaw_rad: float   # direction in which the jaws close, in [0, pi)
-    at_height: bool = False   # z_m is where the fingertips go (a fixed pick height), not a seen top
-
-
-@dataclass(frozen=True)
-class Motion:
-    """What a motion did: its duration (simulated time in simulation) and whether force stopped it."""
-
-    duration_s: float
-    collided: bool = False
-    peak_force_n: float = 0.0
-
-
-@dataclass(frozen=True)
-class Grip:
-    """What closing the fingers did."""
-
-    width_m: float
-    duration_s: float
-    has_object: bool
-
-
-@dataclass
-class GripperProfile:
-    """The physical facts of one finger configuration."""
-
-    name: str
-    fingers: int
-    stroke_m: float           # maximum opening between the jaws
-    finger_width_m: float     # extent of the finger pads across the closing direction
-    min_width_m: float        # width reported when closed on nothing
-    soft: bool
-    default_force_n: float
-
-    def footprint_px(self, camera: CameraModel, depth_m: float) -> tuple[int, int]:
-        """Pixels covered by the open fingertips projected to the image: (along closing, across)."""
-        along = camera.metres_to_pixels(self.stroke_m, depth_m)
-        across = camera.metres_to_pixels(self.finger_width_m, depth_m)
-        return int(round(along)), int(round(across))
+from adapters.core.camera import CameraModel
+from adapters.core.profiles import GripperProfile
+from adapters.core.values import Grip, Motion, Observation, ToolTarget
 
 
 class Gripper(ABC):

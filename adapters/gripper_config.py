@@ -1,4 +1,4 @@
-"""The `[gripper]` section and the physical profiles of the finger configurations."""
+"""The `[gripper]` section (the finger configurations themselves are in adapters.core.profiles)."""
 
 from __future__ import annotations
 
@@ -6,22 +6,10 @@ from typing import Literal
 
 from pydantic import Field
 
-from adapters.base import GripperProfile
-from adapters.config import StrictModel
+from adapters.core.config import StrictModel
+from adapters.core.profiles import FINGER_CONFIGS
 
-GripperName = Literal["rg6", "omni2", "omni4"]
-
-PROFILES: dict[str, GripperProfile] = {
-    # OnRobot RG6 with its rigid fingertips: 160 mm stroke, 25-120 N.
-    "rg6": GripperProfile("rg6", fingers=2, stroke_m=0.160, finger_width_m=0.020,
-                          min_width_m=0.002, soft=False, default_force_n=40.0),
-    # Omni-adaptive soft fingers on the RG6: one per side (precise grasp) ...
-    "omni2": GripperProfile("omni2", fingers=2, stroke_m=0.150, finger_width_m=0.025,
-                            min_width_m=0.004, soft=True, default_force_n=30.0),
-    # ... or two per side (power grasp), 40 mm between the fingers of a side.
-    "omni4": GripperProfile("omni4", fingers=4, stroke_m=0.150, finger_width_m=0.065,
-                            min_width_m=0.004, soft=True, default_force_n=30.0),
-}
+GripperName = Literal[FINGER_CONFIGS]  # type: ignore[valid-type]
 
 
 class GripperConfig(StrictModel):

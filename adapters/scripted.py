@@ -21,10 +21,12 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, field_validator
 
-from adapters.base import Grip, Gripper, Motion, Observation, Outcome, ToolTarget, World
-from adapters.camera import CameraModel, Intrinsics, overhead_pose
-from adapters.config import StrictModel
-from adapters.gripper_config import PROFILES
+from adapters.core.values import Grip, Motion, Observation, Outcome, ToolTarget
+
+from adapters.base import Gripper, World
+from adapters.core.camera import CameraModel, Intrinsics, overhead_pose
+from adapters.core.config import StrictModel
+from adapters.core.profiles import PROFILES
 
 FAULT_STATES = ("observe", "approach", "close", "lift", "verify", "place", "reset")
 #: the contract's object sets and their sizes; the scripted world names their objects `<set>:object<k>`

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from adapters.pybullet.grippers import PybulletGripper
 from adapters.pybullet.objects import resolve_set
-from adapters.pybullet.testing import sim_config
+from controller.sim_config import sim_config
 from adapters.pybullet.world import PybulletWorld
 from controller.config import parse_override
 from controller.jobs.collect import rate_column

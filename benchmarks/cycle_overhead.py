@@ -24,7 +24,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from adapters.base import ToolTarget  # noqa: E402
+from adapters.core.values import ToolTarget  # noqa: E402
 from controller.cell import Cell  # noqa: E402
 from controller.config import build_config  # noqa: E402
 from controller.listeners.base import CycleListener  # noqa: E402

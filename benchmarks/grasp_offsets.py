@@ -17,9 +17,10 @@ from pathlib import Path
 
 import pybullet as p
 
-from adapters.base import ToolTarget
+from adapters.core.values import ToolTarget
 from adapters.pybullet.grippers import PybulletGripper
-from adapters.pybullet.testing import EXACT_ARM, sim_config
+from adapters.pybullet.config import EXACT_ARM
+from controller.sim_config import sim_config
 from adapters.pybullet.world import PybulletWorld
 
 OUT = Path(__file__).resolve().parent / "results" / "grasp_offsets.json"

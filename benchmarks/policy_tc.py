@@ -35,8 +35,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from adapters.base import Observation  # noqa: E402
-from adapters.camera import CameraModel, Intrinsics  # noqa: E402
+from adapters.core.values import Observation  # noqa: E402
+from adapters.core.camera import CameraModel, Intrinsics  # noqa: E402
 from controller import registry  # noqa: E402
 from controller.config import build_config  # noqa: E402
 from policy_tc_heuristic import BIN, H, W, scene  # noqa: E402

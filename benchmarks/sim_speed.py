@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from adapters.pybullet.grippers import PybulletGripper
-from adapters.pybullet.testing import sim_config
+from controller.sim_config import sim_config
 from adapters.pybullet.world import PybulletWorld
 from controller.config import parse_override
 from controller.registry import policies

@@ -14,7 +14,7 @@ import queue
 import threading
 from typing import Any, Callable
 
-from controller.errors import AdapterError, AdapterTimeout
+from adapters.core.errors import AdapterError, AdapterTimeout
 
 _STOP = object()
 
@@ -28,7 +28,7 @@ def pin_current_thread(cpu: int | str | None) -> set[int] | None:
     if cpu == "auto":
         cpu = min(old)
     if cpu not in old:
-        from controller.errors import ConfigError
+        from adapters.core.errors import ConfigError
 
         raise ConfigError(f"cycle.pin_cpu: CPU {cpu} is not available; allowed: {', '.join(map(str, sorted(old)))}")
     os.sched_setaffinity(0, {cpu})

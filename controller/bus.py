@@ -29,7 +29,7 @@ import structlog
 import zenoh
 
 from controller import endpoints
-from controller.errors import BusError
+from adapters.core.errors import BusError
 
 log = structlog.get_logger("graspcell.bus")
 

@@ -5,13 +5,11 @@ from __future__ import annotations
 from typing import Any
 
 from adapters.base import Gripper, World
+from adapters.core.profiles import check_finger_config
 from controller import registry
 from controller.config import Config, build_config
-from controller.errors import ConfigError
+from adapters.core.errors import ConfigError
 from policies.base import Policy
-
-GRIPPER_NAMES = ("rg6", "omni2", "omni4")
-
 
 class Cell:
     def __init__(self, cfg: Config):
@@ -45,9 +43,7 @@ class Cell:
 
     # ------------------------------------------------------------ hot swap
     def check_gripper(self, name: Any) -> str:
-        if name not in GRIPPER_NAMES:
-            raise ConfigError(f"gripper name: '{name}' is not a finger configuration; allowed: {', '.join(GRIPPER_NAMES)}")
-        return name
+        return check_finger_config(name)
 
     def swap_gripper(self, name: str) -> None:
         """Mount another finger configuration without restarting the world (call at a safe point)."""

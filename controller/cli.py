@@ -13,7 +13,8 @@ import argparse
 import sys
 from typing import Sequence
 
-from controller.errors import GraspcellError
+from adapters.core.errors import GraspcellError
+from adapters.core.profiles import FINGER_CONFIGS
 
 
 class _Parser(argparse.ArgumentParser):
@@ -114,7 +115,7 @@ def _load(args: argparse.Namespace, shorthands: dict[str, object]):
 
 
 def _run(args: argparse.Namespace) -> int:
-    from controller.errors import BadInput
+    from adapters.core.errors import BadInput
     from controller.jobs.run import run_job
 
     if args.trials is not None and args.trials < 1:
@@ -148,7 +149,7 @@ def _eval_parser(sub) -> None:
 
 
 def _eval(args: argparse.Namespace) -> int:
-    from controller.errors import BadInput
+    from adapters.core.errors import BadInput
     from controller.jobs.eval import eval_clutter, eval_single
 
     given = {text.partition("=")[0].strip() for text in args.overrides}
@@ -185,7 +186,7 @@ def _bus_client_parsers(sub) -> None:
     bus_options(watch)
 
     send = sub.add_parser("send", help="send a command to a cell and print its reply (exit 0 only if ok)",
-                          description="Commands: pause, resume, stop, reset, gripper name=rg6|omni2|omni4, "
+                          description=f"Commands: pause, resume, stop, reset, gripper name={'|'.join(FINGER_CONFIGS)}, "
                                       "policy name=TYPE [model=PATH], status, info. ARGS are key=value words "
                                       "or one JSON object, e.g. '{\"name\": \"omni2\"}'.")
     send.add_argument("cell", metavar="CELL", help="the cell id ([cell] id)")
@@ -200,7 +201,7 @@ def _bus_client(args: argparse.Namespace) -> int:
 
     from controller import logs
     from controller.endpoints import DEFAULT_HUB, check_endpoint
-    from controller.errors import BadInput
+    from adapters.core.errors import BadInput
 
     logs.configure("console", args.log_level)
     connect = args.connect or [DEFAULT_HUB]
@@ -251,7 +252,7 @@ def _train_parser(sub) -> None:
 
 def _train(args: argparse.Namespace) -> int:
     from controller import logs
-    from controller.errors import BadInput
+    from adapters.core.errors import BadInput
     from controller.jobs.train import train_job
 
     logs.configure("auto", "warning")

@@ -44,7 +44,7 @@ def dispatch(args: argparse.Namespace) -> int:
 
 def _collect(args: argparse.Namespace) -> int:
     from controller.cli import _load
-    from controller.errors import BadInput
+    from adapters.core.errors import BadInput
     from controller.jobs.collect import collect_job, preset_path
 
     for flag, value, least in (("--attempts", args.attempts, 1), ("--workers", args.workers, 0), ("--worker", args.worker, 0)):

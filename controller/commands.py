@@ -17,7 +17,7 @@ import queue
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable
 
-from controller.errors import CommandError, ConfigError
+from adapters.core.errors import CommandError, ConfigError
 from policies.config import model_path
 
 if TYPE_CHECKING:  # pragma: no cover

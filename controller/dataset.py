@@ -31,7 +31,7 @@ from typing import Any, Iterator
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from controller.errors import DatasetError, DatasetWriteError
+from adapters.core.errors import DatasetError, DatasetWriteError
 
 FORMAT = "graspcell.dataset/1"
 INFO = "info.json"

@@ -19,9 +19,9 @@ import cv2
 import numpy as np
 import pyarrow.parquet as pq
 
-from adapters.base import Outcome
+from adapters.core.values import Outcome
 from controller.dataset import JOURNAL, SCHEMA, read_info, read_journal, shard_paths
-from controller.errors import DatasetError
+from adapters.core.errors import DatasetError
 from controller.metrics import wilson
 
 OUTCOMES = frozenset(o.value for o in Outcome)

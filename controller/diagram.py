@@ -6,7 +6,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from controller.errors import BadInput
+from adapters.core.errors import BadInput
 from controller.machine import PickCycle
 
 

@@ -20,7 +20,7 @@ from typing import Any
 
 from statemachine import State, StateMachine
 
-from adapters.base import Outcome
+from adapters.core.values import Outcome
 
 IN_ATTEMPT = ("approach", "close", "lift", "verify")
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from adapters.base import ToolTarget
+from adapters.core.values import ToolTarget
 from controller.metrics import Tally
 from controller.machine import FinishedAttempt
 from policies.base import Grasp

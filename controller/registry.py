@@ -16,7 +16,8 @@ from dataclasses import dataclass, field
 from importlib import metadata
 from typing import Any
 
-from controller.errors import ConfigError, UnknownAdapter
+from adapters.core.errors import ConfigError, UnknownAdapter
+from adapters.core.profiles import FINGER_CONFIGS
 
 
 def load_symbol(path: str) -> Any:
@@ -91,7 +92,7 @@ worlds.register("pybullet", config="adapters.pybullet.config:PybulletWorldConfig
 _GRIPPER_CONFIG = "adapters.gripper_config:GripperConfig"
 _SCRIPTED_GRIPPER = "adapters.scripted:ScriptedGripper"
 grippers.register("scripted", config=_GRIPPER_CONFIG, backends={"scripted": _SCRIPTED_GRIPPER})
-for _name in ("rg6", "omni2", "omni4"):
+for _name in FINGER_CONFIGS:
     grippers.register(_name, config=_GRIPPER_CONFIG, backends={"scripted": _SCRIPTED_GRIPPER,
                                                                "pybullet": "adapters.pybullet.grippers:PybulletGripper"})
 

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from controller import __version__
-from controller.errors import BadInput
+from adapters.core.errors import BadInput
 
 RESULTS_SCHEMA = "graspcell.results/1"
 

@@ -16,12 +16,12 @@ from typing import Any
 import structlog
 from statemachine.exceptions import TransitionNotAllowed
 
-from adapters.base import Observation, ToolTarget
+from adapters.core.values import Observation, ToolTarget
 from controller.bounded import BoundedCaller, pin_current_thread
 from controller.cell import Cell
 from controller.commands import CommandQueue, Request
 from controller.config import Config
-from controller.errors import AdapterError, AdapterTimeout, ConfigError
+from adapters.core.errors import AdapterError, AdapterTimeout, ConfigError
 from controller.failure_memory import FailureMemory
 from controller.listeners.base import CycleListener, MachineBridge
 from controller.machine import PickCycle

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adapters.base import GripperProfile
+from adapters.core.profiles import GripperProfile
 
 
 @dataclass(frozen=True)

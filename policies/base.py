@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adapters.base import Observation, ToolTarget
+from adapters.core.values import Observation, ToolTarget
 
 
 @dataclass(frozen=True)

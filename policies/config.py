@@ -6,7 +6,7 @@ from pathlib import Path
 
 from pydantic import Field
 
-from adapters.config import StrictModel
+from adapters.core.config import StrictModel
 
 
 class PolicyConfig(StrictModel):

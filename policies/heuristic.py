@@ -29,7 +29,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from adapters.base import Observation
+from adapters.core.values import Observation
 from policies.base import Grasp, Policy
 from policies.config import PolicyConfig
 

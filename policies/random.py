@@ -21,7 +21,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from adapters.base import Observation
+from adapters.core.values import Observation
 from policies.base import Grasp, Policy, fingers_in_bin
 from policies.config import PolicyConfig
 

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from adapters.base import Observation
+from adapters.core.values import Observation
 from policies.angles import N_BINS
 from policies.base import Grasp
 from policies.fcn.config import SamplingPolicyConfig  # noqa: F401  (re-exported)

@@ -17,7 +17,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from adapters.base import Observation
+from adapters.core.values import Observation
 from policies.base import Grasp, Policy
 from policies.config import PolicyConfig
 

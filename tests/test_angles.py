@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from adapters.camera import CameraModel, Intrinsics, overhead_pose
+from adapters.core.camera import CameraModel, Intrinsics, overhead_pose
 from policies import angles
 
 

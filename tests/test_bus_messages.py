@@ -16,7 +16,7 @@ import pytest
 from controller import messages as msgs
 from controller.commands import MAX_PAYLOAD_BYTES, parse_command
 from controller.endpoints import check_endpoint, is_loopback, split, with_port
-from controller.errors import CommandError
+from adapters.core.errors import CommandError
 
 GOLDEN = Path(__file__).parent / "golden"
 T = 1797220000.125
@@ -143,7 +143,7 @@ def test_endpoint_helpers():
 
 def test_bad_bus_endpoint_in_config_is_one_line_naming_the_key():
     from controller.config import load_config
-    from controller.errors import ConfigError
+    from adapters.core.errors import ConfigError
 
     with pytest.raises(ConfigError) as info:
         load_config(None, ['bus.connect=["10.0.0.5:7447"]'])

@@ -19,7 +19,7 @@ from controller import dataset as ds
 from controller.cli import main
 from controller.config import dump_toml, load_config
 from controller.dataset_check import decode_crop, validate
-from controller.errors import RunFailure
+from adapters.core.errors import RunFailure
 from controller.jobs.collect import PRESET_DIR, collect_job, derive_seed
 from controller.listeners.recorder import crop_around, crop_side
 from tests.conftest import scripted_config

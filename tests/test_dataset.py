@@ -14,7 +14,7 @@ import pytest
 from controller import dataset as ds
 from controller.cli import main
 from controller.dataset_check import decode_crop, describe, validate
-from controller.errors import DatasetError, DatasetWriteError
+from adapters.core.errors import DatasetError, DatasetWriteError
 from controller.listeners.recorder import encode_png
 
 GOLDEN_COLUMNS = [

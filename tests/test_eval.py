@@ -11,7 +11,7 @@ from adapters.base import World
 from adapters.scripted import ScriptedWorld, ScriptedWorldConfig, parse_entry
 from controller import registry
 from controller.cli import main
-from controller.errors import BadInput, ConfigError
+from adapters.core.errors import BadInput, ConfigError
 from controller.jobs.eval import eval_clutter, eval_single
 from controller.jobs.eval_report import level_of
 from tests.conftest import scripted_config

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from controller.cli import main
-from controller.errors import ModelFileError
+from adapters.core.errors import ModelFileError
 from policies.fcn.model import load_model, make_sidecar, read_sidecar, save_model, weights_path
 from policies.fcn.network import build
 

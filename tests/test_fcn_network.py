@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from controller.errors import ModelFileError
+from adapters.core.errors import ModelFileError
 from policies.angles import N_BINS
 from policies.fcn.network import FastFCN, PaperFCN, build, load_alexnet_features
 from policies.fcn.train import masked_loss, paper_lr

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from adapters.base import Observation
-from adapters.camera import CameraModel, Intrinsics
+from adapters.core.values import Observation
+from adapters.core.camera import CameraModel, Intrinsics
 from controller import registry
 from policies import angles
 from policies.fcn.model import make_sidecar, save_model

@@ -12,9 +12,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from adapters.base import Observation
-from adapters.camera import CameraModel, Intrinsics
-from controller.errors import ConfigError
+from adapters.core.values import Observation
+from adapters.core.camera import CameraModel, Intrinsics
+from adapters.core.errors import ConfigError
 from policies.heuristic import HeuristicPolicy, across_short_edge
 from tests.conftest import scripted_config
 

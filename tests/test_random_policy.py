@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from adapters.base import Observation
-from adapters.camera import CameraModel, Intrinsics
-from controller.errors import ConfigError
+from adapters.core.values import Observation
+from adapters.core.camera import CameraModel, Intrinsics
+from adapters.core.errors import ConfigError
 from policies.random import RandomPolicy
 from tests.conftest import scripted_config
 

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from controller.errors import ConfigError
+from adapters.core.errors import ConfigError
 
 pytestmark = pytest.mark.sim
 

@@ -7,9 +7,10 @@ import pytest
 
 pytest.importorskip("pybullet")
 
-from adapters.base import ToolTarget  # noqa: E402
+from adapters.core.values import ToolTarget  # noqa: E402
 from adapters.pybullet.grippers import PybulletGripper  # noqa: E402
-from adapters.pybullet.testing import EXACT_ARM, sim_config  # noqa: E402
+from adapters.pybullet.config import EXACT_ARM  # noqa: E402
+from controller.sim_config import sim_config  # noqa: E402
 from adapters.pybullet.world import PybulletWorld  # noqa: E402
 from controller.verify import Verifier  # noqa: E402
 

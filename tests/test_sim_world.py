@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from adapters.pybullet.objects import resolve_set
-from controller.errors import ConfigError
+from adapters.core.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -47,7 +47,7 @@ URDF = """<?xml version="1.0"?><robot name="{name}"><link name="base">
 @pytest.mark.sim
 def test_a_users_urdf_directory_loads_and_drops(tmp_path):
     pytest.importorskip("pybullet")
-    from adapters.pybullet.testing import sim_config
+    from controller.sim_config import sim_config
     from adapters.pybullet.world import PybulletWorld
     from adapters.pybullet.grippers import PybulletGripper
 
@@ -65,7 +65,7 @@ def test_a_users_urdf_directory_loads_and_drops(tmp_path):
 @pytest.mark.sim
 def test_the_same_seed_reproduces_a_trial_exactly():
     pytest.importorskip("pybullet")
-    from adapters.pybullet.testing import sim_config
+    from controller.sim_config import sim_config
     from controller.cell import Cell
     from controller.runner import Runner
 

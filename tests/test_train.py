@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from controller.cli import main
-from controller.errors import DatasetError
+from adapters.core.errors import DatasetError
 from policies import angles
 from policies.fcn.data import DataMix, parse_data_arg, rotate_crop
 from tests.fcn_data import bar_crop, write_dataset

@@ -13,10 +13,10 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from adapters.base import Observation
-from adapters.camera import CameraModel, Intrinsics, overhead_pose
+from adapters.core.values import Observation
+from adapters.core.camera import CameraModel, Intrinsics, overhead_pose
 from controller.bounded import BoundedCaller
-from controller.errors import AdapterError, AdapterTimeout, UnknownAdapter
+from adapters.core.errors import AdapterError, AdapterTimeout, UnknownAdapter
 from controller.metrics import mpph, totals, wilson
 from controller.registry import Registry, policies, worlds
 from policies.base import Grasp, tool_target
@@ -168,7 +168,7 @@ def test_policy_registry_is_lazy():
 # ----------------------------------------------------------------- verify
 
 def test_frame_difference_sees_a_held_object():
-    from adapters.gripper_config import PROFILES
+    from adapters.core.profiles import PROFILES
     from controller.config import VerifyConfig
     from controller.verify import Verifier
 
@@ -189,7 +189,7 @@ def test_pinning_moves_only_the_calling_thread_and_says_which_cpus_exist():
     import os
 
     from controller.bounded import pin_current_thread
-    from controller.errors import ConfigError
+    from adapters.core.errors import ConfigError
 
     allowed = os.sched_getaffinity(0)
     seen = {}

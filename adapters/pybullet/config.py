@@ -10,7 +10,10 @@ from typing import Literal
 
 from pydantic import Field
 
-from adapters.config import StrictModel
+from adapters.core.config import StrictModel
+
+#: [world] overrides under which the arm goes exactly where it is sent (no execution or depth error)
+EXACT_ARM = {"execution_error_m": 0.0, "execution_error_rad": 0.0, "depth_error_m": 0.0}
 
 
 class PybulletWorldConfig(StrictModel):

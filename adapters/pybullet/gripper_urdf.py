@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from adapters.base import GripperProfile
+from adapters.core.profiles import GripperProfile
 
 SEGMENTS = 3
 # How far a soft finger can give along its length before it is solid (the buckled finger folded).

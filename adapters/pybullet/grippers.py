@@ -16,10 +16,11 @@ import tempfile
 import numpy as np
 import pybullet as p
 
-from adapters.base import Grip, Gripper
-from adapters.gripper_config import PROFILES
+from adapters.core.values import Grip
+
+from adapters.base import Gripper
+from adapters.core.profiles import PROFILES, check_finger_config
 from adapters.pybullet.gripper_urdf import SEGMENTS, geometry, urdf
-from controller.errors import ConfigError
 
 CLOSE_SPEED_M_S = 0.12     # per jaw (RG6: about 0.1-0.15 m/s)
 OPEN_FORCE_N = 80.0
@@ -41,9 +42,7 @@ BUCKLING_N = 30.0
 
 class PybulletGripper(Gripper):
     def __init__(self, cfg, world, name: str):
-        if name not in PROFILES:
-            raise ConfigError(f"gripper.type: '{name}' has no pybullet model; allowed: {', '.join(PROFILES)}")
-        self.profile = PROFILES[name]
+        self.profile = PROFILES[check_finger_config(name, "gripper.type")]
         self.geom = geometry(self.profile)
         self.world = world
         self.wcfg = cfg.world

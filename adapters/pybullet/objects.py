@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from controller.errors import ConfigError
+from adapters.core.errors import ConfigError
 
 CATALOGUE_DIR = Path(__file__).resolve().parent / "catalogue"
 SHIPPED_SETS = ("toys", "ycb_l1", "ycb_l2")

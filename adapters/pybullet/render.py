@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pybullet as p
 
-from adapters.camera import CameraModel
+from adapters.core.camera import CameraModel
 
 NEAR_M, FAR_M = 0.1, 3.0
 VERIFY_DISTANCE_M = 0.35

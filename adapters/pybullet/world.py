@@ -18,13 +18,15 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
-from adapters.base import Gripper, Motion, Observation, ToolTarget, World
-from adapters.camera import CameraModel, Intrinsics, overhead_pose
+from adapters.core.values import Motion, Observation, ToolTarget
+
+from adapters.base import Gripper, World
+from adapters.core.camera import CameraModel, Intrinsics, overhead_pose
 from adapters.pybullet import bodies
 from adapters.pybullet.motion import move_time, trapezoid
 from adapters.pybullet.objects import ObjectSpec, resolve_set, set_members
 from adapters.pybullet.render import Renderer
-from controller.errors import AdapterError
+from adapters.core.errors import AdapterError
 
 HOME_XY = (0.0, -0.42)            # beside the pick bin and the table, out of the camera's view
 PARK = ((3.0, 3.0, 2.0), (0, 0, 0, 1))  # where unmounted grippers wait

@@ -23,7 +23,7 @@ import structlog
 
 from controller.cell import Cell
 from controller.config import CONFIG_DIR, Config
-from controller.errors import BadInput, RunFailure
+from adapters.core.errors import BadInput, RunFailure
 from controller.jobs.run import _stop_on_signals
 from controller.listeners.base import CycleListener
 from controller.listeners.recorder import DatasetRecorder

@@ -30,7 +30,7 @@ import zenoh
 
 from controller.config import Config
 from controller.dataset import COLUMNS
-from controller.errors import RunFailure
+from adapters.core.errors import RunFailure
 from controller.jobs.collect import CollectProgress, _counts, open_writer
 from controller.jobs.collect_worker import ATTEMPT_SCHEMA, CONTROL_SCHEMA, control_key, open_session, worker_process
 

@@ -19,7 +19,7 @@ import structlog
 import zenoh
 
 from controller.config import Config, build_config
-from controller.errors import BadInput, BusError
+from adapters.core.errors import BadInput, BusError
 from controller.jobs.collect import IdleGuard, cell_config, derive_seed, run_cell
 from controller.listeners.recorder import DatasetRecorder
 

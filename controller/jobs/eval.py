@@ -25,7 +25,7 @@ import structlog
 
 from controller.cell import Cell
 from controller.config import Config, build_config
-from controller.errors import BadInput, ConfigError
+from adapters.core.errors import BadInput, ConfigError
 from controller.jobs.eval_report import (clutter_table, group_runs, level_of, plot_rates, scheduled_block,
                                          single_table)
 from controller.listeners.base import CycleListener

@@ -18,7 +18,7 @@ from typing import Any
 
 from controller.commands import COMMANDS
 from controller.config import CELL_ID_PATTERN
-from controller.errors import BadInput, BusError, CommandError
+from adapters.core.errors import BadInput, BusError, CommandError
 
 
 def parse_args(words: list[str]) -> dict[str, Any]:

@@ -19,7 +19,7 @@ from typing import Any, Callable
 
 import structlog
 
-from controller.errors import BadInput, DatasetError
+from adapters.core.errors import BadInput, DatasetError
 from controller.results import code_version
 
 log = structlog.get_logger("graspcell.train")

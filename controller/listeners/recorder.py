@@ -16,7 +16,7 @@ from typing import Any, Callable
 import cv2
 import numpy as np
 
-from adapters.base import Observation, Outcome
+from adapters.core.values import Observation, Outcome
 from controller.listeners.base import CycleListener
 from controller.records import ChosenGrasp
 

@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 import pyarrow.parquet as pq
 
-from controller.errors import DatasetError
+from adapters.core.errors import DatasetError
 from policies import angles
 
 DATASET_FORMAT = "graspcell.dataset/1"

@@ -18,7 +18,7 @@ from typing import Any
 
 import torch
 
-from controller.errors import ModelFileError
+from adapters.core.errors import ModelFileError
 from policies import angles
 from policies.fcn.network import ARCHITECTURES, GraspFCN, build
 

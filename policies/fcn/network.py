@@ -33,7 +33,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from controller.errors import ModelFileError
+from adapters.core.errors import ModelFileError
 from policies.angles import N_BINS
 
 OUTPUT_CHANNELS = 2 * N_BINS

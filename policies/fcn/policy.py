@@ -19,8 +19,8 @@ import cv2
 import numpy as np
 import torch
 
-from adapters.base import Observation
-from controller.errors import ModelFileError
+from adapters.core.values import Observation
+from adapters.core.errors import ModelFileError
 from policies.angles import N_BINS, bins_to_angles
 from policies.base import Grasp, Policy, open_fingers_inside
 from policies.fcn.config import FcnPolicyConfig  # noqa: F401  (re-exported)

@@ -4,13 +4,10 @@ from __future__ import annotations
 
 from typing import Any
 
-#: [world] overrides under which the arm goes exactly where it is sent (no execution or depth error)
-EXACT_ARM = {"execution_error_m": 0.0, "execution_error_rad": 0.0, "depth_error_m": 0.0}
+from controller.config import Config, build_config
 
 
-def sim_config(gripper: str = "rg6", objects: str = "ycb_l1", policy_type: str = "scripted", **sections: dict[str, Any]):
-    from controller.config import build_config
-
+def sim_config(gripper: str = "rg6", objects: str = "ycb_l1", policy_type: str = "scripted", **sections: dict[str, Any]) -> Config:
     raw: dict[str, Any] = {
         "world": {"type": "pybullet"},
         "gripper": {"type": gripper},

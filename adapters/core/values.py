@@ -1,0 +1,87 @@
+"""The values one pick cycle exchanges between the world, the gripper, the policy and the controller.
+
+An adapter reports what actually happened (the width the fingers reached, whether the approach was
+stopped by force, how long the motion took), never what it was asked to do; the cycle decides on those.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+from adapters.core.camera import CameraModel
+
+
+class Outcome(str, enum.Enum):
+    """How one grasp attempt ended; exactly one per attempt."""
+
+    SUCCESS = "success"      # verified holding an object at home
+    EMPTY = "empty"          # fingers closed on nothing
+    DROPPED = "dropped"      # closed on something, lost it before verify
+    COLLISION = "collision"  # the force guard stopped the approach
+    TIMEOUT = "timeout"      # an adapter call overran its state's bound during the attempt
+    ERROR = "error"          # an adapter call raised during the attempt
+
+    @property
+    def is_success(self) -> bool:
+        return self is Outcome.SUCCESS
+
+
+@dataclass
+class Observation:
+    """One camera frame with what is needed to turn its pixels into table coordinates."""
+
+    rgb: np.ndarray                    # H x W x 3 uint8
+    depth: np.ndarray | None           # H x W float32, metres along the optical axis
+    camera: CameraModel
+    bin_region: tuple[int, int, int, int] | None = None  # u0, v0, u1, v1: where grasps may go
+    frame_id: int = 0
+    open_span_px: float | None = None  # outer extent of the mounted gripper's open fingers along the
+                                       # closing direction, in pixels at the bin floor; None: unknown
+
+    @property
+    def height(self) -> int:
+        return int(self.rgb.shape[0])
+
+    @property
+    def width(self) -> int:
+        return int(self.rgb.shape[1])
+
+    def depth_at(self, u: float, v: float, default_m: float) -> float:
+        if self.depth is None:
+            return default_m
+        ui = int(np.clip(round(u), 0, self.width - 1))
+        vi = int(np.clip(round(v), 0, self.height - 1))
+        d = float(self.depth[vi, ui])
+        return d if np.isfinite(d) and d > 0 else default_m
+
+
+@dataclass(frozen=True)
+class ToolTarget:
+    """Where the tool should close: a point on the table frame and the closing direction's yaw."""
+
+    x_m: float
+    y_m: float
+    z_m: float       # height of the grasp point above the table (top of what is there)
+    yaw_rad: float   # direction in which the jaws close, in [0, pi)
+    at_height: bool = False   # z_m is where the fingertips go (a fixed pick height), not a seen top
+
+
+@dataclass(frozen=True)
+class Motion:
+    """What a motion did: its duration (simulated time in simulation) and whether force stopped it."""
+
+    duration_s: float
+    collided: bool = False
+    peak_force_n: float = 0.0
+
+
+@dataclass(frozen=True)
+class Grip:
+    """What closing the fingers did."""
+
+    width_m: float
+    duration_s: float
+    has_object: bool
