@@ -49,6 +49,12 @@ class Observation:
     def width(self) -> int:
         return int(self.rgb.shape[1])
 
+    @property
+    def search_region(self) -> tuple[int, int, int, int]:
+        """Where grasps may go, as pixel bounds (u0, v0, u1, v1): the bin region, or the whole frame
+        when none is known."""
+        return self.bin_region or (0, 0, self.width, self.height)
+
     def depth_at(self, u: float, v: float, default_m: float) -> float:
         if self.depth is None:
             return default_m
