@@ -86,7 +86,7 @@ def main() -> int:
 
     import torch
 
-    from policies.fcn.model import make_sidecar, save_model
+    from policies.fcn.checkpoint import make_sidecar, save_model
     from policies.fcn.network import build
 
     threads = args.threads

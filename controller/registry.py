@@ -101,4 +101,4 @@ policies.register("heuristic", config="policies.heuristic:HeuristicPolicyConfig"
 policies.register("random", config="policies.random:RandomPolicyConfig", factory="policies.random:RandomPolicy")
 # The learned policies: their config models are torch-free; torch is imported when one is built.
 policies.register("fcn", config="policies.fcn.config:FcnPolicyConfig", factory="policies.fcn.policy:FcnPolicy")
-policies.register("sampling_cnn", config="policies.fcn.config:SamplingPolicyConfig", factory="policies.sampling:SamplingPolicy")
+policies.register("sampling_cnn", config="policies.fcn.config:SamplingPolicyConfig", factory="policies.fcn.sampling:SamplingPolicy")

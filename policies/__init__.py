@@ -1,1 +1,1 @@
-"""Grasp policies: image in, ranked grasps out. Only `policies.fcn` and `policies.sampling` import torch."""
+"""Grasp policies: image in, ranked grasps out. Only `policies.fcn` (the learned `fcn` and `sampling_cnn`) imports torch."""

@@ -13,7 +13,7 @@ from adapters.core.values import Observation
 from adapters.core.camera import CameraModel, Intrinsics
 from controller import registry
 from policies import angles
-from policies.fcn.model import make_sidecar, save_model
+from policies.fcn.checkpoint import make_sidecar, save_model
 from policies.fcn.network import build
 from tests.conftest import scripted_config
 

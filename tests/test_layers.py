@@ -82,7 +82,6 @@ def _allowed(source: str, target: str) -> bool:
     return True  # the controller stands on everything
 
 
-@pytest.mark.xfail(reason="policies/sampling.py imports torch until it moves under policies/fcn/", strict=True)
 def test_no_import_runs_upward_or_leaves_its_room():
     wrong = [f"{mod} (line {line}) imports {target}"
              for mod, targets in _edges().items() for line, target in targets if not _allowed(mod, target)]

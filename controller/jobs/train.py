@@ -40,7 +40,7 @@ def train_job(data: list[str], out: str | Path, *, val_split: float = 0.1, epoch
               augment: bool = True, alexnet_weights: str = "", threads: int | None = None, class_weight: str = "none",
               progress: bool = True, echo: Callable[[str], None] = print) -> dict[str, Any]:
     """Train and save; returns the sidecar written."""
-    from policies.fcn import model as model_file
+    from policies.fcn import checkpoint
     from policies.fcn.network import ARCHITECTURES
     from policies.fcn.train import TrainSettings, history_dicts, plot_curves, settings_dict, train
 
@@ -54,7 +54,7 @@ def train_job(data: list[str], out: str | Path, *, val_split: float = 0.1, epoch
         raise BadInput(f"--class-weight {class_weight}: allowed: none, balanced")
     if alexnet_weights and architecture != "paper":
         raise BadInput("--alexnet: only the `paper` architecture has an AlexNet backbone; add --arch paper")
-    weights = model_file.weights_path(out)
+    weights = checkpoint.weights_path(out)
     if weights.exists() and weights.is_dir():
         raise BadInput(f"--out {out}: is a directory; give a model file path such as models/mine")
 
@@ -77,21 +77,21 @@ def train_job(data: list[str], out: str | Path, *, val_split: float = 0.1, epoch
     result = train(mix, settings, progress=progress, log=echo)
     seconds = time.perf_counter() - start
     val = result.validation()
-    sidecar = model_file.make_sidecar(
+    sidecar = checkpoint.make_sidecar(
         result.net, crop_px=mix.crop_px, image_width=mix.image_width,
         datasets=mix.describe(), seed=seed, val_split=val_split, class_balance=balance,
         validation=val, training={**settings_dict(settings), "best_epoch": result.best_epoch,
                                   "stopped_early": result.stopped_early, "seconds": round(seconds, 2),
                                   "samples_per_s": round(result.samples_per_s, 1),
                                   "history": history_dicts(result.history)},
-        parameters=model_file.num_parameters(result.net), code_version=code_version(),
+        parameters=checkpoint.num_parameters(result.net), code_version=code_version(),
         python=platform.python_version(), created=dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
     )
-    path = model_file.save_model(result.net, weights, sidecar)
+    path = checkpoint.save_model(result.net, weights, sidecar)
     curves = plot_curves(result.history, path.with_suffix(".curves.png"),
                          title=f"{architecture} on {names}")
     echo(f"best epoch {val['epoch']}: validation accuracy {val['accuracy']:.3f} "
          f"(balanced {val['balanced_accuracy']:.3f}), loss {val['loss']:.4f}")
-    echo(f"wrote {path}, {model_file.sidecar_path(path)}, {curves}")
+    echo(f"wrote {path}, {checkpoint.sidecar_path(path)}, {curves}")
     log.info("model written", path=str(path), validation=val, seconds=round(seconds, 1))
-    return json.loads(model_file.sidecar_path(path).read_text(encoding="utf-8"))
+    return json.loads(checkpoint.sidecar_path(path).read_text(encoding="utf-8"))

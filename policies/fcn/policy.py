@@ -25,7 +25,7 @@ from policies.angles import N_BINS, bins_to_angles
 from policies.base import Grasp, Policy, open_fingers_inside
 from policies.fcn.config import FcnPolicyConfig  # noqa: F401  (re-exported)
 from policies.config import model_path
-from policies.fcn.model import load_model
+from policies.fcn.checkpoint import load_model
 from policies.fcn.network import GraspFCN
 
 

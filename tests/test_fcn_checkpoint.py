@@ -1,4 +1,4 @@
-"""Model files: safetensors + sidecar round trip, and one-line refusals (exit 2) of bad ones."""
+"""Model files (policies/fcn/checkpoint.py): safetensors + sidecar round trip, and one-line refusals (exit 2) of bad ones."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import torch
 
 from controller.cli import main
 from adapters.core.errors import ModelFileError
-from policies.fcn.model import load_model, make_sidecar, read_sidecar, save_model, weights_path
+from policies.fcn.checkpoint import load_model, make_sidecar, read_sidecar, save_model, weights_path
 from policies.fcn.network import build
 
 

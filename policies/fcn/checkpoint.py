@@ -1,4 +1,4 @@
-"""A trained grasp model on disk: safetensors weights plus a JSON sidecar (contract section 5).
+"""A trained grasp model on disk (the checkpoint format): safetensors weights plus a JSON sidecar.
 
     save_model(net, "models/rigidsoft.safetensors", sidecar)   # also writes models/rigidsoft.json
     net, sidecar = load_model("models/rigidsoft.safetensors")
