@@ -29,7 +29,7 @@ from adapters.core.config import StrictModel
 from adapters.core.profiles import PROFILES
 
 FAULT_STATES = ("observe", "approach", "close", "lift", "verify", "place", "reset")
-#: the contract's object sets and their sizes; the scripted world names their objects `<set>:object<k>`
+#: the shipped object sets (as the pybullet world's catalogue names them) and their sizes; the scripted world names their objects `<set>:object<k>`
 SCRIPTED_SETS = {"toys": 25, "ycb_l1": 8, "ycb_l2": 8}
 _DEFAULT_FAULT_STATE = {"timeout": "approach", "error": "close"}
 

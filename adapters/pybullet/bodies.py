@@ -2,8 +2,7 @@
 
 Collision and visual shapes are made once per spec and client and reused, so a new scene only
 creates multibodies. Compound bodies get their mass, centre of mass and inertia set explicitly:
-`createMultiBody` would otherwise give them the bounding box's inertia about the frame origin
-(the inertia trap in notes/sim.md).
+`createMultiBody` would otherwise give them the bounding box's inertia about the frame origin.
 """
 
 from __future__ import annotations

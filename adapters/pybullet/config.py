@@ -21,7 +21,7 @@ class PybulletWorldConfig(StrictModel):
     time_step_s: float = Field(default=1 / 240, gt=0, le=0.01)
     """Physics step; the soft finger springs are stable at 1/240 s."""
     solver_iterations: int = Field(default=10, ge=5, le=200)
-    """Constraint solver iterations; with friction anchors 10-20 hold grasps (notes/sim.md), and 10
+    """Constraint solver iterations; with friction anchors 10-20 hold grasps, and 10
     costs half of 20 per step."""
     object_friction: float = Field(default=0.8, gt=0, le=2)
     """Lateral friction of rigid objects (toys carry their own, see the catalogue)."""

@@ -5,7 +5,8 @@ Jaw joints are prismatic, 0 = fully open, positive = closing. Soft fingers are c
 `SEGMENTS` links on passive revolute joints (positive = bending outwards, away from the object),
 hung from an axial prismatic joint (positive = pushed up along the finger, up to AXIAL_TRAVEL_M).
 Link inertias of the soft segments are raised ~150x above their true values: the explicit joint
-springs diverge with the real ones (notes/sim.md: keep k dt^2 / I small).
+springs diverge with the real ones (an explicit spring of stiffness k on a link of inertia I stays
+stable only while k dt^2 / I is small).
 """
 
 from __future__ import annotations

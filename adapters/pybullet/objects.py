@@ -69,7 +69,7 @@ class ObjectSpec:
     def contact(self) -> tuple[float, float] | None:
         """(stiffness N/m, damping) of compliant contact, or None for rigid contact.
 
-        Soft toys sink 7-18 mm under 15-40 N at about 2000 N/m (notes/sim.md); much softer lets
+        Soft toys sink 7-18 mm under 15-40 N at about 2000 N/m; much softer lets
         fingers pass through, much stiffer behaves rigid."""
         if self.softness <= 0:
             return None
