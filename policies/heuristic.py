@@ -110,7 +110,7 @@ class HeuristicPolicy(Policy):
     def _region(self, observation: Observation) -> tuple[int, int, int, int]:
         """The part of the frame to segment: the bin region less the margin, inside the frame."""
         h, w = observation.height, observation.width
-        u0, v0, u1, v1 = observation.bin_region or (0, 0, w, h)
+        u0, v0, u1, v1 = observation.search_region
         m = self.cfg.margin_px
         return max(0, u0 + m), max(0, v0 + m), min(w, u1 - m), min(h, v1 - m)
 

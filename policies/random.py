@@ -49,7 +49,7 @@ class RandomPolicy(Policy):
         self._rng = random.Random(self.seed)
 
     def rank(self, observation: Observation) -> list[Grasp]:
-        u0, v0, u1, v1 = observation.bin_region or (0, 0, observation.width, observation.height)
+        u0, v0, u1, v1 = observation.search_region
         m = self.cfg.margin_px
         # pixel centres run from u0 to u1 - 1; a margin too wide for the region collapses to its middle
         lo_u, hi_u = _span(u0 + m, u1 - 1 - m)

@@ -64,7 +64,7 @@ class ScriptedPolicy(Policy):
         return grasps
 
     def _draw(self, observation: Observation) -> list[Grasp]:
-        u0, v0, u1, v1 = observation.bin_region or (0, 0, observation.width, observation.height)
+        u0, v0, u1, v1 = observation.search_region
         n = self.cfg.candidates
         grasps = [
             Grasp(self._rng.uniform(u0, u1 - 1), self._rng.uniform(v0, v1 - 1),
