@@ -15,6 +15,7 @@ from typing import Sequence
 
 from adapters.core.errors import GraspcellError
 from adapters.core.profiles import FINGER_CONFIGS
+from controller.cli_options import config_options, resolve_config
 
 
 class _Parser(argparse.ArgumentParser):
@@ -22,20 +23,12 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: {message}; see `{self.prog} --help`\n")
 
 
-def _config_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", metavar="F", help="config file (default: config/default.toml)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a config key, e.g. --set task.attempts=20 (repeatable)")
-    parser.add_argument("--log-format", choices=["auto", "console", "json"], help="log format (default: [log] format)")
-    parser.add_argument("--log-level", choices=["debug", "info", "warning", "error"])
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="graspcell", description="A learning-based robotic picking cell, driven as a state machine.")
     sub = p.add_subparsers(dest="verb", required=True, parser_class=_Parser, metavar="VERB")
 
     run = sub.add_parser("run", help="the clutter-removal daemon")
-    _config_options(run)
+    config_options(run)
     run.add_argument("--trials", type=int, metavar="N", help="trials to run (default: [task] trials)")
     run.add_argument("--forever", action="store_true", help="start a new trial (new scene) after each one")
     run.add_argument("--objects", metavar="SET", help="shorthand for --set task.objects=SET")
@@ -101,26 +94,13 @@ def _dispatch(args: argparse.Namespace) -> int:
     raise AssertionError(args.verb)
 
 
-def _load(args: argparse.Namespace, shorthands: dict[str, object]):
-    from controller import logs
-    from controller.config import load_config
-
-    overrides = list(args.overrides)
-    for key, value in shorthands.items():
-        if value is not None:
-            overrides.append(f"{key}={value}")
-    cfg = load_config(args.config, overrides)
-    logs.configure(args.log_format or cfg.log.format, args.log_level or cfg.log.level)
-    return cfg
-
-
 def _run(args: argparse.Namespace) -> int:
     from adapters.core.errors import BadInput
     from controller.jobs.run import run_job
 
     if args.trials is not None and args.trials < 1:
         raise BadInput(f"--trials {args.trials}: must be at least 1")
-    cfg = _load(args, {"task.objects": args.objects, "task.attempts": args.attempts})
+    cfg = resolve_config(args, {"task.objects": args.objects, "task.attempts": args.attempts})
     run_job(cfg, trials=args.trials, forever=args.forever, out=args.out)
     return 0
 
@@ -139,7 +119,7 @@ def _eval_parser(sub) -> None:
     for kind, help_text in (("single", "each object alone in the bin, N attempts each"),
                             ("clutter", "clutter-removal trials")):
         k = kinds.add_parser(kind, help=help_text)
-        _config_options(k)
+        config_options(k)
         k.add_argument("--objects", metavar="SET", help="shorthand for --set task.objects=SET")
         for flag, key, paper in _EVAL_FLAGS[kind]:
             k.add_argument("--" + flag.replace("_", "-"), dest=flag, type=int, metavar="N",
@@ -159,7 +139,7 @@ def _eval(args: argparse.Namespace) -> int:
         if value is not None and value < 1:
             raise BadInput(f"--{flag.replace('_', '-')} {value}: must be at least 1")
         shorthands[key] = value if value is not None or key in given else paper
-    cfg = _load(args, shorthands)
+    cfg = resolve_config(args, shorthands)
     job = eval_single if args.kind == "single" else eval_clutter
     job(cfg, out=args.out, seeds=args.seeds)
     return 0

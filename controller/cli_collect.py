@@ -12,12 +12,12 @@ from __future__ import annotations
 import argparse
 import json
 
+from controller.cli_options import config_options, resolve_config
+
 
 def add_parsers(sub) -> None:
-    from controller.cli import _config_options
-
     c = sub.add_parser("collect", help="self-supervised data collection into a dataset")
-    _config_options(c)
+    config_options(c)
     c.add_argument("--preset", metavar="NAME", help="config/collect/NAME.toml, e.g. 2Finger-RigidSoft-5K")
     c.add_argument("--objects", metavar="SET", help="shorthand for --set task.objects=SET")
     c.add_argument("--attempts", type=int, metavar="N", help="attempts the dataset holds at the end "
@@ -43,7 +43,6 @@ def dispatch(args: argparse.Namespace) -> int:
 
 
 def _collect(args: argparse.Namespace) -> int:
-    from controller.cli import _load
     from adapters.core.errors import BadInput
     from controller.jobs.collect import collect_job, preset_path
 
@@ -59,7 +58,7 @@ def _collect(args: argparse.Namespace) -> int:
                        "belong to the recorder's command")
     if args.preset:
         args.config = str(preset_path(args.preset))
-    cfg = _load(args, {"task.objects": args.objects, "collect.attempts": args.attempts, "collect.workers": args.workers})
+    cfg = resolve_config(args, {"task.objects": args.objects, "collect.attempts": args.attempts, "collect.workers": args.workers})
     if args.worker is not None:
         from controller.jobs.collect_worker import run_worker
 
