@@ -36,7 +36,7 @@ def set_threads(threads: int | None) -> None:
 def padded_region(obs: Observation, use_bin: bool, margin: int) -> tuple[np.ndarray, int, int]:
     """The region's pixels widened by `margin`, mirrored past the frame's edges, and the frame
     coordinates of its top-left pixel."""
-    u0, v0, u1, v1 = obs.bin_region if (use_bin and obs.bin_region) else (0, 0, obs.width, obs.height)
+    u0, v0, u1, v1 = obs.search_region if use_bin else (0, 0, obs.width, obs.height)
     u0, v0, u1, v1 = u0 - margin, v0 - margin, u1 + margin, v1 + margin
     cu0, cv0, cu1, cv1 = max(u0, 0), max(v0, 0), min(u1, obs.width), min(v1, obs.height)
     img = obs.rgb[cv0:cv1, cu0:cu1]
@@ -107,7 +107,7 @@ def ranked(scores: np.ndarray, u: np.ndarray, v: np.ndarray, obs: Observation, l
            inside_bin: bool = False) -> list[Grasp]:
     """The `limit` best grasps from (18, P) scores at P centres, those outside the bin dropped; with
     `inside_bin`, also those whose open fingers would land outside it (policies.base.fingers_in_bin)."""
-    u0, v0, u1, v1 = obs.bin_region or (0, 0, obs.width, obs.height)
+    u0, v0, u1, v1 = obs.search_region
     # a crop centred between pixels sits half a pixel off the grid: allow it, then clip to the bin
     inside = (u > u0 - 1) & (u < u1) & (v > v0 - 1) & (v < v1)
     u, v = np.clip(u.ravel(), u0, u1 - 1), np.clip(v.ravel(), v0, v1 - 1)

@@ -104,7 +104,7 @@ class SamplingPolicy(FcnPolicy):
             self.load()
         self._fit(observation)
         n = self.cfg.samples or self.density_samples(observation)
-        u0, v0, u1, v1 = observation.bin_region or (0, 0, observation.width, observation.height)
+        u0, v0, u1, v1 = observation.search_region
         us = self._rng.uniform(u0, u1 - 1, size=n)
         vs = self._rng.uniform(v0, v1 - 1, size=n)
         probs = self.score(self.crops(observation, us, vs))      # (N, 18)
