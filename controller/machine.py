@@ -22,8 +22,6 @@ from statemachine import State, StateMachine
 
 from adapters.core.values import Outcome
 
-IN_ATTEMPT = ("approach", "close", "lift", "verify")
-
 #: keyword arguments python-statemachine injects into callbacks; not part of an event's data
 INJECTED_KWARGS = frozenset({"event_data", "model", "transition", "state", "machine", "event", "source",
                              "target", "previous_configuration", "new_configuration"})
@@ -73,6 +71,10 @@ class PickCycle(StateMachine):
     paused = State()
     fault = State()
     done = State(final=True)
+
+    #: where a `pause` or `stop` acts at once (or has nothing left to wait for); in every other state
+    #: the machine holds the request until the attempt in flight ends (the `_held` transitions below)
+    SAFE_POINTS = frozenset({"idle", "observe", "plan", "paused", "done"})
 
     start = idle.to(observe)
     observed = observe.to(done, cond="bin_clear", on="_end_bin_clear") | observe.to(plan)

@@ -6,7 +6,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from statemachine.exceptions import TransitionNotAllowed
 
-from controller.machine import IN_ATTEMPT, PickCycle
+from controller.machine import PickCycle
+
+IN_ATTEMPT = ("approach", "close", "lift", "verify")  # a grasp is in flight here
 
 EVENTS = [e.id for e in PickCycle.events]
 

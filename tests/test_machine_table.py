@@ -8,7 +8,7 @@ import itertools
 import pytest
 from statemachine.exceptions import TransitionNotAllowed
 
-from controller.machine import IN_ATTEMPT, PickCycle
+from controller.machine import PickCycle
 
 STATES = [s.id for s in PickCycle.states]
 EVENTS = [e.id for e in PickCycle.events]
@@ -29,6 +29,7 @@ PATHS = {
     "done": ["stop"],
 }
 
+IN_ATTEMPT = ("approach", "close", "lift", "verify")  # a grasp is in flight here
 HELD = ("approach", "close", "lift", "verify", "place", "reset", "fault")  # requests are held here
 WORKING = ("idle", "observe", "plan", "approach", "close", "lift", "verify", "place", "reset")
 
@@ -76,6 +77,12 @@ def machine_in(state: str, **kwargs) -> PickCycle:
 def test_the_table_covers_every_event_and_state():
     assert set(STATES) == set(PATHS)
     assert {e for _, e in ALLOWED} == set(EVENTS)
+
+
+def test_the_declared_safe_points_are_where_a_stop_acts_at_once():
+    at_once = {s for s in STATES if ALLOWED.get((s, "stop")) == "done"}
+    assert PickCycle.SAFE_POINTS == at_once | {"done"}
+    assert not PickCycle.SAFE_POINTS & set(HELD)
 
 
 @pytest.mark.parametrize(("state", "event"), sorted(ALLOWED), ids=lambda x: x)
