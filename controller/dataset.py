@@ -1,12 +1,9 @@
-"""The dataset format graspcell.dataset/1: `info.json` plus append-only Parquet shards.
+"""Writing a graspcell.dataset/1 directory: `info.json` plus append-only Parquet shards.
 
-    DIR/info.json                    what the dataset is (format, name, gripper, objects, counts, seeds, config)
-    DIR/shards/part-00000.parquet    attempts, one row each (columns: SCHEMA)
-    DIR/journal.jsonl                attempts not yet in a shard (present only while collecting or after a crash)
-
-Readable without graspcell: `pyarrow.parquet.read_table("DIR/shards")` or `pandas.read_parquet("DIR/shards")`
-(files whose names start with `.` are temporary and ignored by both). Crops are PNG bytes of RGB images;
-`cv2.imdecode` returns them as BGR.
+The format itself (the layout, SCHEMA, the info keys, the journal's line encoding) and its reader live
+in policies/fcn/dataset.py, the one implementation that training and `graspcell dataset` both read
+through; the writer takes its schema and constants from there, and the reader's names the jobs use
+(read_info, iter_rows, read_journal, SCHEMA, COLUMNS, JOURNAL) are importable from here too.
 
 Crash safety: every finished attempt is appended to the journal and fsynced before the next one
 begins, so a SIGKILL loses at most the attempt in flight. Every `shard_rows` attempts (or `shard_age_s`
@@ -17,137 +14,23 @@ first moves whatever the journal holds into a shard, skipping attempts a shard a
 
 from __future__ import annotations
 
-import base64
 import errno
 import json
 import os
-import re
 import time
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from adapters.core.errors import DatasetError, DatasetWriteError
-
-FORMAT = "graspcell.dataset/1"
-INFO = "info.json"
-SHARDS = "shards"
-JOURNAL = "journal.jsonl"
-SHARD_NAME = re.compile(r"^part-(\d{5})\.parquet$")
-
-SCHEMA = pa.schema([
-    ("attempt", pa.int64()),      # unique in the dataset, assigned by the writer from 0
-    ("trial", pa.int64()),
-    ("u", pa.float64()),          # grasp centre, pixels of the full frame
-    ("v", pa.float64()),
-    ("angle", pa.float64()),      # closing direction in [0, pi), from +u towards +v
-    ("label", pa.bool_()),        # outcome == "success"
-    ("outcome", pa.string()),
-    ("gripper", pa.string()),
-    ("objects", pa.string()),
-    ("scene_seed", pa.int64()),
-    ("crop_png", pa.binary()),    # crop centred on the grasp, RGB PNG
-    ("crop_px", pa.int32()),      # side of that crop
-    ("t_c_s", pa.float64()),
-    ("t_e_s", pa.float64()),
-    ("policy", pa.string()),
-    ("truth", pa.string()),       # simulator ground truth as JSON text ("null" on a real cell)
-])
-COLUMNS = tuple(SCHEMA.names)
-INFO_KEYS = ("format", "name", "gripper", "objects", "counts", "seeds", "crop_px", "image", "config",
-             "code_version", "created")
-
-
-# ---------------------------------------------------------------- reading
-
-
-def read_info(root: str | Path) -> dict[str, Any]:
-    """The dataset's info.json, checked for its format version and required keys."""
-    path = Path(root) / INFO
-    if not Path(root).is_dir():
-        raise DatasetError(f"{root}: no such dataset directory; run `graspcell collect --out {root}` first")
-    try:
-        info = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise DatasetError(f"{path}: missing; {root} is not a graspcell dataset") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise DatasetError(f"{path}: not readable JSON: {exc}") from None
-    if not isinstance(info, dict):
-        raise DatasetError(f"{path}: must hold a JSON object")
-    fmt = info.get("format")
-    if fmt != FORMAT:
-        raise DatasetError(f"{path}: format {fmt!r} is not one this graspcell reads (it reads {FORMAT!r})")
-    missing = [k for k in INFO_KEYS if k not in info]
-    if missing:
-        raise DatasetError(f"{path}: missing keys: {', '.join(missing)}")
-    counts = info["counts"]
-    if not isinstance(counts, dict) or any(not isinstance(counts.get(k), int) or counts[k] < 0
-                                           for k in ("attempts", "successes", "shards")):
-        raise DatasetError(f"{path}: counts must hold non-negative integers attempts, successes, shards")
-    return info
-
-
-def shard_paths(root: str | Path) -> list[Path]:
-    """The committed shards in order; DatasetError on a name that is not part-NNNNN.parquet."""
-    folder = Path(root) / SHARDS
-    if not folder.is_dir():
-        return []
-    paths = []
-    for p in folder.iterdir():
-        if p.name.startswith("."):
-            continue  # a temporary file of an interrupted write
-        if not SHARD_NAME.match(p.name):
-            raise DatasetError(f"{p}: not a shard name (expected part-NNNNN.parquet)")
-        paths.append(p)
-    return sorted(paths)
-
-
-def iter_batches(root: str | Path, columns: list[str] | None = None, batch_rows: int = 256) -> Iterator[pa.RecordBatch]:
-    """Record batches of every shard in order, one shard open at a time (never all loaded at once)."""
-    for path in shard_paths(root):
-        yield from pq.ParquetFile(path).iter_batches(batch_size=batch_rows, columns=columns)
-
-
-def iter_rows(root: str | Path, columns: list[str] | None = None) -> Iterator[dict[str, Any]]:
-    for batch in iter_batches(root, columns):
-        yield from batch.to_pylist()
-
-
-def read_journal(root: str | Path) -> list[dict[str, Any]]:
-    """Rows in the journal; a torn last line (a crash while writing it) is left out."""
-    path = Path(root) / JOURNAL
-    rows = []
-    try:
-        text = path.read_bytes()
-    except FileNotFoundError:
-        return rows
-    for line in text.split(b"\n"):
-        if not line.strip():
-            continue
-        try:
-            rows.append(_row_from_json(json.loads(line)))
-        except (ValueError, KeyError, TypeError):
-            break  # only the last line can be torn: nothing after it was ever acknowledged
-    return rows
-
-
-def _row_to_json(row: dict[str, Any]) -> str:
-    out = dict(row)
-    out["crop_png"] = base64.b64encode(row["crop_png"]).decode("ascii")
-    return json.dumps(out, separators=(",", ":"))
-
-
-def _row_from_json(obj: dict[str, Any]) -> dict[str, Any]:
-    row = {k: obj[k] for k in COLUMNS}
-    row["crop_png"] = base64.b64decode(obj["crop_png"])
-    return row
-
-
-# ---------------------------------------------------------------- writing
+from policies.fcn.dataset import (  # noqa: F401  (COLUMNS, iter_rows: re-exported)
+    COLUMNS, FORMAT, INFO, JOURNAL, SCHEMA, SHARDS, iter_rows, read_info, read_journal, read_shard, row_to_json,
+    shard_paths,
+)
 
 
 @dataclass
@@ -266,7 +149,7 @@ class DatasetWriter:
             _check_row(row)
         if not full:
             return []
-        lines = [_row_to_json(row) + "\n" for row in full]
+        lines = [row_to_json(row) + "\n" for row in full]
 
         def write() -> None:
             self._journal.write("".join(lines).encode("utf-8"))
@@ -303,7 +186,7 @@ class DatasetWriter:
         self.info.setdefault("sessions", [])
         seen: set[int] = set()
         for path in shard_paths(self.root):
-            table = _read_shard(path, ["attempt", "label"])
+            table = read_shard(path, ["attempt", "label"])
             seen.update(table.column("attempt").to_pylist())
             self.counts.attempts += table.num_rows
             self.counts.successes += sum(table.column("label").to_pylist())
@@ -372,13 +255,6 @@ def _check_row(row: dict[str, Any]) -> None:
     missing = [k for k in COLUMNS if k not in row]
     if missing:
         raise ValueError(f"dataset row lacks {', '.join(missing)}")
-
-
-def _read_shard(path: Path, columns: list[str]) -> pa.Table:
-    try:
-        return pq.read_table(path, columns=columns)
-    except (pa.ArrowException, OSError) as exc:
-        raise DatasetError(f"{path}: not a readable Parquet shard: {exc}") from None
 
 
 def _fsync_path(path: Path) -> None:

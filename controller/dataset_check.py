@@ -19,10 +19,12 @@ import cv2
 import numpy as np
 import pyarrow.parquet as pq
 
-from adapters.core.values import Outcome
-from controller.dataset import JOURNAL, SCHEMA, read_info, read_journal, shard_paths
 from adapters.core.errors import DatasetError
+from adapters.core.values import Outcome
 from controller.metrics import wilson
+from policies.fcn.dataset import (
+    BATCH_ROWS, FORMAT, JOURNAL, SCHEMA, decode_crop, iter_batches, read_info, read_journal, shard_paths,
+)
 
 OUTCOMES = frozenset(o.value for o in Outcome)
 
@@ -53,9 +55,9 @@ def validate(root: str | Path) -> Report:
         except Exception as exc:  # noqa: BLE001 - pyarrow raises several kinds for a damaged file
             raise DatasetError(f"{path}: not a readable Parquet file: {exc}") from None
         if not shard.schema_arrow.equals(SCHEMA):
-            raise DatasetError(f"{path}: schema differs from graspcell.dataset/1: {_schema_diff(shard.schema_arrow)}")
+            raise DatasetError(f"{path}: schema differs from {FORMAT}: {_schema_diff(shard.schema_arrow)}")
         before_last = {"attempts": report.attempts, "successes": report.successes, "shards": report.shards}
-        for batch in shard.iter_batches(batch_size=256):
+        for batch in shard.iter_batches(batch_size=BATCH_ROWS):
             for row in batch.to_pylist():
                 _check_row(row, path, seen)
                 report.attempts += 1
@@ -112,16 +114,6 @@ def _schema_diff(schema) -> str:
     return "; ".join(parts + wrong) or "column order differs"
 
 
-def decode_crop(png: bytes | None) -> np.ndarray | None:
-    """The crop as an RGB array, or None when the bytes are not a colour image."""
-    if not png:
-        return None
-    bgr = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
-    if bgr is None or bgr.ndim != 3 or bgr.shape[2] != 3:
-        return None
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-
-
 # ---------------------------------------------------------------- info
 
 
@@ -135,18 +127,17 @@ def describe(root: str | Path, sheet: str | Path | None = None, sheet_cells: int
     stride = max(1, math.ceil(total / sheet_cells))
     samples: list[tuple[np.ndarray, bool]] = []
     index = 0
-    for path in shard_paths(root):
-        for batch in pq.ParquetFile(path).iter_batches(batch_size=256):
-            for row in batch.to_pylist():
-                g = groups[(row["gripper"], row["objects"])]
-                g[0] += 1
-                g[1] += bool(row["label"])
-                outcomes[row["outcome"]] += 1
-                if index % stride == 0 and len(samples) < sheet_cells:
-                    crop = decode_crop(row["crop_png"])
-                    if crop is not None:
-                        samples.append((crop, bool(row["label"])))
-                index += 1
+    for batch in iter_batches(root):
+        for row in batch.to_pylist():
+            g = groups[(row["gripper"], row["objects"])]
+            g[0] += 1
+            g[1] += bool(row["label"])
+            outcomes[row["outcome"]] += 1
+            if index % stride == 0 and len(samples) < sheet_cells:
+                crop = decode_crop(row["crop_png"])
+                if crop is not None:
+                    samples.append((crop, bool(row["label"])))
+            index += 1
     per_group = []
     for (gripper, objects), (n, k) in sorted(groups.items()):
         lo, hi = wilson(k, n)

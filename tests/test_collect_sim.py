@@ -8,7 +8,8 @@ import pytest
 
 from controller import dataset as ds
 from controller.cli import main
-from controller.dataset_check import OUTCOMES, decode_crop, validate
+from controller.dataset_check import OUTCOMES, validate
+from policies.fcn.dataset import decode_crop
 
 pytestmark = pytest.mark.sim
 

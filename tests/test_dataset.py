@@ -13,7 +13,8 @@ import pytest
 
 from controller import dataset as ds
 from controller.cli import main
-from controller.dataset_check import decode_crop, describe, validate
+from controller.dataset_check import describe, validate
+from policies.fcn.dataset import decode_crop
 from adapters.core.errors import DatasetError, DatasetWriteError
 from controller.listeners.recorder import encode_png
 

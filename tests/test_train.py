@@ -149,8 +149,10 @@ def test_mirror_maps_angle_to_pi_minus_angle():
 
 
 def test_a_crop_that_is_not_png_is_refused(tmp_path):
-    from policies.fcn.data import decode_crop
+    from policies.fcn.data import make_batch
+    from policies.fcn.dataset import decode_crop
 
     with pytest.raises(DatasetError, match="not a decodable PNG"):
-        decode_crop(b"nope")
+        make_batch([(b"nope", 0.0, True)], 4, None)
+    assert decode_crop(b"nope") is None
     assert decode_crop(cv2.imencode(".png", np.zeros((4, 4, 3), np.uint8))[1].tobytes()).shape == (4, 4, 3)

@@ -26,12 +26,9 @@ log = structlog.get_logger("graspcell.train")
 
 
 def open_datasets(specs: list[str], val_split: float, seed: int):
-    """The mix, each dataset's info.json first checked by the dataset module (format, keys, counts)."""
-    from controller import dataset
-    from policies.fcn.data import DataMix, parse_data_arg
+    """The mix; each dataset's info.json is read once, by the dataset format's reader (format, keys, counts)."""
+    from policies.fcn.data import DataMix
 
-    for spec in specs:
-        dataset.read_info(parse_data_arg(spec)[0])
     return DataMix.open(specs, val_split=val_split, seed=seed)
 
 

@@ -1,4 +1,5 @@
-"""Training data: graspcell.dataset/1 directories read shard by shard with pyarrow, never all at once.
+"""Training data: graspcell.dataset/1 directories read shard by shard, never all at once, through the
+format's one reader (policies/fcn/dataset.py).
 
     mix = DataMix.open(["data/rigidsoft:0.5", "data/toys"], val_split=0.1, seed=0)
     for images, bins, labels in mix.batches("train", epoch=0, batch_size=128, input_px=80, augment=True):
@@ -16,7 +17,6 @@ angle a to pi - a.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,15 +24,13 @@ from typing import Iterator
 
 import cv2
 import numpy as np
-import pyarrow.parquet as pq
 
 from adapters.core.errors import DatasetError
 from policies import angles
+from policies.fcn.dataset import INFO, decode_crop, read_info, read_shard, shard_batches, shard_paths
 
-DATASET_FORMAT = "graspcell.dataset/1"
 READ_COLUMNS = ["attempt", "angle", "label", "crop_png"]
 INDEX_COLUMNS = ["attempt", "label", "crop_px"]
-READ_ROWS = 256          # rows per pyarrow batch: bounds the memory of one read
 SHUFFLE_BUFFER = 2048    # samples (PNG bytes) held for shuffling across shards
 
 
@@ -74,24 +72,13 @@ class Source:
 
     @classmethod
     def open(cls, path: Path, fraction: float) -> "Source":
-        info_path = path / "info.json"
-        if not path.is_dir():
-            raise DatasetError(f"{path}: no such dataset directory; collect one with `graspcell collect`")
-        try:
-            info = json.loads(info_path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise DatasetError(f"{path}: no info.json; not a graspcell dataset") from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise DatasetError(f"{info_path}: unreadable ({exc.__class__.__name__})") from None
-        fmt = info.get("format") if isinstance(info, dict) else None
-        if fmt != DATASET_FORMAT:
-            raise DatasetError(f"{path}: dataset format {fmt!r}; this version reads {DATASET_FORMAT!r} only")
-        shards = sorted((path / "shards").glob("part-*.parquet"))
+        info = read_info(path)   # the directory, info.json's format version, keys and counts
+        shards = shard_paths(path)
         if not shards:
             raise DatasetError(f"{path}: no shards/part-*.parquet; the dataset holds no attempts")
         crop = info.get("crop_px")
         if not isinstance(crop, int) or crop < 16:
-            raise DatasetError(f"{info_path}: crop_px must be an integer >= 16, got {crop!r}")
+            raise DatasetError(f"{path / INFO}: crop_px must be an integer >= 16, got {crop!r}")
         return cls(path, fraction, info, shards, crop)
 
     def name(self) -> str:
@@ -142,7 +129,7 @@ class DataMix:
         for i, src in enumerate(self.sources):
             c = {"train_pos": 0, "train_neg": 0, "val_pos": 0, "val_neg": 0, "rows": 0}
             for shard in src.shards:
-                table = _read(shard, INDEX_COLUMNS)
+                table = read_shard(shard, INDEX_COLUMNS)
                 attempt = table.column("attempt").to_numpy()
                 label = table.column("label").to_numpy(zero_copy_only=False).astype(bool)
                 crop = table.column("crop_px").to_numpy()
@@ -177,7 +164,7 @@ class DataMix:
         if rng is not None:
             order = [order[j] for j in rng.permutation(len(order))]
         for i, shard in order:
-            for batch in pq.ParquetFile(shard).iter_batches(batch_size=READ_ROWS, columns=READ_COLUMNS):
+            for batch in shard_batches(shard, READ_COLUMNS):
                 attempt = batch.column(0).to_numpy()
                 used, is_val = self._masks(i, attempt)
                 keep = np.flatnonzero(used & (is_val == want_val))
@@ -212,13 +199,6 @@ class DataMix:
             yield make_batch(chunk, input_px, aug_rng)
 
 
-def _read(shard: Path, columns: list[str]):
-    try:
-        return pq.read_table(shard, columns=columns)
-    except Exception as exc:  # pyarrow raises ArrowInvalid, KeyError, OSError... for a bad shard
-        raise DatasetError(f"{shard}: unreadable shard or missing columns {columns} ({str(exc).splitlines()[0][:100]})") from None
-
-
 def _shuffled(items: Iterator, size: int, rng: np.random.Generator) -> Iterator:
     buf: list = []
     for item in items:
@@ -231,14 +211,6 @@ def _shuffled(items: Iterator, size: int, rng: np.random.Generator) -> Iterator:
     order = rng.permutation(len(buf))
     for j in order:
         yield buf[j]
-
-
-def decode_crop(png: bytes) -> np.ndarray:
-    """PNG bytes -> H x W x 3 uint8 RGB."""
-    img = cv2.imdecode(np.frombuffer(png, dtype=np.uint8), cv2.IMREAD_COLOR)
-    if img is None:
-        raise DatasetError("crop_png: a crop is not a decodable PNG")
-    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
 def resize_to(img: np.ndarray, side: int) -> np.ndarray:
@@ -265,7 +237,10 @@ def make_batch(chunk: list[tuple[bytes, float, bool]], input_px: int, rng: np.ra
     bins = np.empty(n, dtype=np.int64)
     labels = np.empty(n, dtype=np.float32)
     for i, (png, angle, label) in enumerate(chunk):
-        img = resize_to(decode_crop(png), input_px)
+        crop = decode_crop(png)
+        if crop is None:
+            raise DatasetError("crop_png: a crop is not a decodable PNG")
+        img = resize_to(crop, input_px)
         k = angles.angle_to_bin(angle)
         if rng is not None:
             steps = int(rng.integers(angles.N_BINS))
