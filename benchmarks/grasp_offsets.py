@@ -28,7 +28,7 @@ CODES = {"success": "S", "dropped": "d", "empty": "e", "collision": "C"}
 
 
 def attempt(world: PybulletWorld, gripper: PybulletGripper, spec, offset_m: float) -> str:
-    world._clear_objects()
+    world.scene.clear_objects()
     body = world.place_object(spec, (0.0, 0.0), 0.3)
     (x, y, _), _ = p.getBasePositionAndOrientation(body, physicsClientId=world.client)
     top = p.getAABB(body, physicsClientId=world.client)[1][2]

@@ -33,7 +33,7 @@ def cells():
             world.mount(gripper)
             made[name, exact] = (cfg, world, gripper)
         cfg, world, gripper = made[name, exact]
-        world._clear_objects()
+        world.scene.clear_objects()
         world.home()
         return cfg, world, gripper
 
@@ -139,18 +139,18 @@ def test_hot_swap_keeps_the_world_and_place_removes_the_object():
             world.mount(gripper)
             client = client or world.client
             assert world.client == client   # the same simulation throughout
-            world._clear_objects()
+            world.scene.clear_objects()
             _, grip, _, verdict, truth = _grasp(cfg, world, gripper, "baseball")
             assert verdict.ok and truth["held"] == ["baseball"]
             world.place("bin")
             assert world.objects_left() == 0 and world.object_names() == []
-        assert len(world._bodies) == 2   # rg6 was built once and reused
+        assert len(world.tool.bodies) == 2   # rg6 was built once and reused
 
 
 def test_a_fixed_pick_height_sends_the_fingertips_there(cells):
     cfg, world, gripper = cells("rg6", exact=True)
     world.approach(ToolTarget(0.0, 0.0, 0.03, 0.0, at_height=True))
-    assert abs(world._tool_pos[2] - 0.03) < 1e-6        # no insertion below it
+    assert abs(world.tool.pos[2] - 0.03) < 1e-6        # no insertion below it
     world.home()
     world.approach(ToolTarget(0.0, 0.0, 0.0, 0.0))       # the seen floor: insertion, floored
-    assert abs(world._tool_pos[2] - cfg.world.floor_clearance_m) < 1e-6
+    assert abs(world.tool.pos[2] - cfg.world.floor_clearance_m) < 1e-6

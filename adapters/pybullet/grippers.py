@@ -221,6 +221,3 @@ def _joint_names(client: int, body: int) -> dict[str, int]:
     return {p.getJointInfo(body, j, physicsClientId=client)[1].decode(): j
             for j in range(p.getNumJoints(body, physicsClientId=client))}
 
-
-def make_gripper(cfg, world, name: str) -> PybulletGripper:
-    return PybulletGripper(cfg, world, name)

@@ -1,0 +1,326 @@
+"""The tool of the simulated cell: a floating body that carries the mounted gripper, held at the
+flange by a force-limited constraint (what a UR5-like arm does with its tool), and its motions.
+
+Only contact phases are stepped through physics: the guarded descent from just above what lies under
+the fingers, the lift out of the pile and the hold. Free-space moves (home -> above the grasp, back
+home, to the place bin) are timed in closed form under the tool's speed and acceleration limits
+(motion.py) and done by setting poses, so a motion's duration is simulated time of the whole motion
+while the cost is that of contact. The arm misses each target by a seeded random execution error.
+
+The tool acts on the scene (scene.py): it freezes the objects out of the fingers' reach during an
+approach, thaws them before anything settles, carries what it lifted and puts it down again.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from typing import Any
+
+import numpy as np
+import pybullet as p
+
+from adapters.base import Gripper
+from adapters.core.errors import AdapterError
+from adapters.core.values import Motion, ToolTarget
+from adapters.pybullet import bodies
+from adapters.pybullet.motion import move_time, trapezoid
+from adapters.pybullet.scene import Scene
+
+HOME_XY = (0.0, -0.42)            # beside the pick bin and the table, out of the camera's view
+PARK = ((3.0, 3.0, 2.0), (0, 0, 0, 1))  # where unmounted grippers wait
+TOOL_MAX_FORCE_N = 400.0           # the arm's constraint on the flange
+FREEZE_MARGIN_M = 0.02            # objects this far beyond the open fingers' reach are static during an attempt
+START_ABOVE_M = 0.015              # the stepped descent starts this far above what the fingers meet
+
+
+class Tool:
+    """The mounted gripper on its constraint: mounting, driving, stepping the physics, and the
+    approach, lift, place and home motions with the arm's execution error."""
+
+    def __init__(self, wcfg, scene: Scene):
+        self.wcfg = wcfg
+        self.scene = scene
+        self.client: int | None = None
+        self.gripper: Gripper | None = None
+        self.bodies: dict[str, int] = {}        # gripper name -> body, built once, parked when not mounted
+        self.constraint: int | None = None      # the constraint that carries the mounted gripper
+        self.pos = (HOME_XY[0], HOME_XY[1], wcfg.home_height_m)   # where the fingertips are
+        self.yaw = 0.0
+        self.error: list[float] | None = None   # the execution error of the last approach
+        self.carried: list[int] = []            # what the last lift carried home
+        self.steps = 0
+        self._rng = random.Random(1)
+
+    def reseed(self, seed: int) -> None:
+        """The execution error's own stream for a new scene: grasps do not shift the pile."""
+        self._rng = random.Random(seed * 7919 + 1)
+
+    # ------------------------------------------------------------ mounting
+    def mount(self, gripper: Gripper) -> None:
+        if self.gripper is not None and self.gripper.body is not None:
+            self._park(self.gripper.body)
+        name = gripper.name
+        if name not in self.bodies:
+            self.bodies[name] = gripper.build(self.client, PARK)
+        gripper.attach(self.client, self.bodies[name])
+        self.gripper = gripper
+        if self.constraint is not None:
+            p.removeConstraint(self.constraint, physicsClientId=self.client)
+        pos, orn = self._palm_pose(self.pos, self.yaw)
+        self.constraint = p.createConstraint(gripper.body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0], pos,
+                                             orn, physicsClientId=self.client)
+        p.changeConstraint(self.constraint, pos, orn, maxForce=TOOL_MAX_FORCE_N, physicsClientId=self.client)
+        self.teleport(self.pos, self.yaw)
+
+    def _park(self, body: int) -> None:
+        p.resetBasePositionAndOrientation(body, *PARK, physicsClientId=self.client)
+        p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
+        if self.constraint is not None:
+            p.removeConstraint(self.constraint, physicsClientId=self.client)
+            self.constraint = None
+        # a parked body has no constraint: take it out of the dynamics by pinning it
+        p.changeDynamics(body, -1, mass=0, physicsClientId=self.client)
+
+    # ------------------------------------------------------------ driving
+    def _palm_pose(self, tip_pos, yaw):
+        """Palm pose for fingertips at `tip_pos` with jaws closing along table yaw `yaw`."""
+        x, y, z = tip_pos
+        return (x, y, z + self.gripper.finger_len), bodies.yaw_quaternion(yaw)
+
+    def drive(self, tip_pos, yaw=None) -> None:
+        yaw = self.yaw if yaw is None else yaw
+        pos, orn = self._palm_pose(tip_pos, yaw)
+        p.changeConstraint(self.constraint, pos, orn, maxForce=TOOL_MAX_FORCE_N, physicsClientId=self.client)
+        self.pos, self.yaw = tuple(tip_pos), yaw
+
+    def teleport(self, tip_pos, yaw) -> None:
+        body = self.gripper.body
+        p.changeDynamics(body, -1, mass=0.8, physicsClientId=self.client)
+        pos, orn = self._palm_pose(tip_pos, yaw)
+        p.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=self.client)
+        p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
+        self.drive(tip_pos, yaw)
+
+    def step(self, n: int = 1) -> None:
+        g, c = self.gripper, self.client
+        for _ in range(n):
+            if g is not None:
+                g.pre_step()
+            p.stepSimulation(physicsClientId=c)
+        self.steps += n
+
+    def home_tip(self) -> tuple[float, float, float]:
+        return (HOME_XY[0], HOME_XY[1], self.wcfg.home_height_m)
+
+    def _free_move(self, to) -> float:
+        return move_time(self.pos, to, self.wcfg.tool_speed_m_s, self.wcfg.tool_accel_m_s2)
+
+    # ------------------------------------------------------------ motions
+    def _miss(self, target: ToolTarget) -> tuple[ToolTarget, tuple[float, float, float, float]]:
+        """The arm's execution error: where it actually sends the tool for `target`, and the error
+        (x, y, yaw, depth) it drew."""
+        w = self.wcfg
+        error = (self._rng.gauss(0, w.execution_error_m), self._rng.gauss(0, w.execution_error_m),
+                 self._rng.gauss(0, w.execution_error_rad), self._rng.gauss(0, w.depth_error_m))
+        if target.at_height:   # a fixed pick height: no camera depth in it, and the arm's own z is exact
+            error = error[:3] + (0.0,)
+        target = ToolTarget(target.x_m + error[0], target.y_m + error[1], target.z_m + error[3],
+                            (target.yaw_rad + error[2]) % math.pi, target.at_height)
+        return target, error
+
+    def approach(self, target: ToolTarget) -> tuple[Motion, dict[str, Any]]:
+        """Free space to above the (missed) target, then the guarded descent; returns the motion and
+        its ground truth (what the force guard stopped on, if it did)."""
+        w = self.wcfg
+        target, error = self._miss(target)
+        below = 0.0 if target.at_height else w.insertion_m
+        tip_z = max(target.z_m - below, w.floor_clearance_m)
+        above = (target.x_m, target.y_m, max(tip_z + 0.10, bodies.BIN_WALL_H + 0.10))
+        t = self._free_move(above)
+        self.carried = []
+        self.error = [round(e, 5) for e in error]
+        # free space down to just above the highest thing under the open fingers
+        start_z = max(tip_z, min(above[2], self._highest_under(target) + START_ABOVE_M))
+        self.gripper.reset()
+        self.scene.freeze_far_from(target.x_m, target.y_m, self._reach())
+        self.teleport((above[0], above[1], start_z), target.yaw_rad)
+        t += move_time(above, self.pos, w.descent_speed_m_s, w.tool_accel_m_s2)
+        dz = w.descent_speed_m_s * w.time_step_s
+        z, peak = start_z, 0.0
+        while True:
+            z = max(tip_z, z - dz)
+            self.drive((target.x_m, target.y_m, z))
+            self.step(1)
+            t += w.time_step_s
+            force = self._tool_force()
+            peak = max(peak, force)
+            if force > w.collision_force_n:
+                truth = {"collision_force_n": round(force, 2), "tip_z_m": round(z, 4), "execution_error": self.error}
+                return Motion(t, collided=True, peak_force_n=peak), truth
+            if z <= tip_z:
+                break
+        for _ in range(6):   # the constraint-driven base trails its target by a few steps
+            self.step(1)
+            t += w.time_step_s
+            peak = max(peak, self._tool_force())
+        return Motion(t, collided=False, peak_force_n=peak), {}
+
+    def _reach(self) -> float:
+        """How far from the grasp point the open fingers can move anything, plus FREEZE_MARGIN_M."""
+        return self.gripper.profile.stroke_m / 2 + self.gripper.geom.thickness + FREEZE_MARGIN_M
+
+    def _highest_under(self, target: ToolTarget) -> float:
+        """Top of what lies under the open fingers' footprint (ray tests: free space needs no physics)."""
+        g = self.gripper
+        half = g.profile.stroke_m / 2 + g.geom.thickness
+        across = g.profile.finger_width_m / 2 + 0.005
+        c, s = math.cos(target.yaw_rad), math.sin(target.yaw_rad)
+        starts, ends = [], []
+        for a in np.linspace(-half, half, 9):
+            for b in (-across, 0.0, across):
+                x, y = target.x_m + a * c - b * s, target.y_m + a * s + b * c
+                starts.append((x, y, 0.6))
+                ends.append((x, y, -0.01))
+        hits = p.rayTestBatch(starts, ends, physicsClientId=self.client)
+        return max((h[3][2] for h in hits if h[0] >= 0 and h[0] != g.body), default=0.0)
+
+    def _tool_force(self) -> float:
+        """Upward force of contacts on the tool (what the arm's force sensor feels during descent)."""
+        pts = p.getContactPoints(bodyA=self.gripper.body, physicsClientId=self.client)
+        return sum(pt[9] * pt[7][2] for pt in pts)
+
+    def lift(self) -> tuple[Motion, dict[str, Any]]:
+        """Stepped lift and hold, then the closed-form move home: the tool is set at home carrying
+        what rose with it (`_lifted`). Returns the motion and its ground truth."""
+        w = self.wcfg
+        x, y, z0 = self.pos
+        grasped = self._touching_objects()
+        before = {b: self.scene.z(b) for b in self.scene.objects}
+        profile = trapezoid(w.lift_m, w.tool_speed_m_s, w.tool_accel_m_s2, w.time_step_s)
+        # the first stepped_lift_m (the acceleration and the pull out of the pile) is stepped, then
+        # the hold; the rest of the lift is free space, timed and done with the move home
+        stepped = [dz for dz in profile if dz <= w.stepped_lift_m] or profile[:1]
+        for dz in stepped:
+            self.drive((x, y, z0 + dz))
+            self.step(1)
+        hold = int(round(w.hold_s / w.time_step_s))
+        self.step(hold)
+        t = (len(profile) + hold) * w.time_step_s
+        home = self.home_tip()
+        t += self._free_move(home)
+        carried = self._lifted(before, 0.5 * stepped[-1])
+        self._carry(carried, home)
+        self.carried = carried
+        names = self.scene.objects
+        truth = {"held": [names[b].name for b in carried], "holding": bool(carried),
+                 "touched_at_close": [names[b].name for b in grasped], "execution_error": self.error}
+        return Motion(t), truth
+
+    def _lifted(self, before: dict[int, float], rise_m: float) -> list[int]:
+        """What the lift carried: bodies that rose by `rise_m` or more and touch the gripper or
+        another such body. A body rubbing against a neighbour while it hangs in the fingers is
+        carried (`held` would not count it until it hangs free)."""
+        g = self.gripper.body
+        objects = self.scene.objects
+        risen = {b for b, z in before.items() if b in objects and self.scene.z(b) - z >= rise_m}
+        carried, frontier = set(), [g]
+        while frontier:
+            body = frontier.pop()
+            for pt in p.getContactPoints(bodyA=body, physicsClientId=self.client):
+                other = pt[2]
+                if other in risen and other not in carried:
+                    carried.add(other)
+                    frontier.append(other)
+        return sorted(carried)
+
+    def _carry(self, carried: list[int], tip) -> None:
+        """Translate the gripper and what it carries to fingertips at `tip` (yaw kept)."""
+        c = self.client
+        shift = np.subtract(tip, self.pos)
+        for b in carried:
+            pos, orn = p.getBasePositionAndOrientation(b, physicsClientId=c)
+            p.resetBasePositionAndOrientation(b, np.add(pos, shift).tolist(), orn, physicsClientId=c)
+            p.resetBaseVelocity(b, [0, 0, 0], [0, 0, 0], physicsClientId=c)
+        pos, orn = p.getBasePositionAndOrientation(self.gripper.body, physicsClientId=c)
+        p.resetBasePositionAndOrientation(self.gripper.body, np.add(pos, shift).tolist(), orn, physicsClientId=c)
+        p.resetBaseVelocity(self.gripper.body, [0, 0, 0], [0, 0, 0], physicsClientId=c)
+        self.drive(tuple(tip))
+
+    def held(self) -> list[int]:
+        """Objects supported by the gripper alone: touching it, and touching nothing but it and each
+        other (physics, read for the transport and as ground truth; the label never sees it)."""
+        if self.gripper is None or self.gripper.body is None:
+            return []
+        c, g = self.client, self.gripper.body
+        touching = {pt[2] for pt in p.getContactPoints(bodyA=g, physicsClientId=c)} & set(self.scene.objects)
+        held = set(touching)
+        changed = True
+        while changed:   # drop any body that also rests on something outside the held group
+            changed = False
+            for b in sorted(held):
+                others = {pt[2] for pt in p.getContactPoints(bodyA=b, physicsClientId=c)}
+                if others - held - {g}:
+                    held.discard(b)
+                    changed = True
+        return sorted(held)
+
+    def _touching_objects(self) -> list[int]:
+        pts = p.getContactPoints(bodyA=self.gripper.body, physicsClientId=self.client)
+        return sorted({pt[2] for pt in pts} & set(self.scene.objects))
+
+    def _touching(self) -> bool:
+        return bool(p.getContactPoints(bodyA=self.gripper.body, physicsClientId=self.client))
+
+    def release_held(self) -> None:
+        """Open the fingers where the tool is and let what falls come to rest."""
+        scene = self.scene
+        scene.thaw()
+        if self.gripper is None:
+            return
+        held = self.held()
+        self.gripper.open_jaws()
+        if held or self._touching():
+            self.step(int(0.15 / self.wcfg.time_step_s))
+        self.gripper.reset()
+        scene.settle(0.6, still_m_s=0.03)   # as after a put-back: at a few cm/s the next frame is as good
+        for body in self._touching_objects():
+            if not scene.in_bin(body):
+                # wedged between the fully open fingers (a toy longer than the stroke): a cell's
+                # operator takes it off; it counts as having left the workspace
+                scene.leave_workspace(body)
+        scene.sweep(self.held)
+
+    def place(self, mode: str) -> Motion:
+        """Take what the tool holds to the place bin ("bin": out of the scene) or put it back at a
+        random spot in the pick bin ("back"), then home."""
+        scene = self.scene
+        scene.thaw()
+        w = self.wcfg
+        # what the lift carried home, whether or not its contacts are up to date after the carry
+        held = sorted(set(self.held()) | {b for b in self.carried if b in scene.objects and not scene.in_bin(b)})
+        home = self.home_tip()
+        if mode == "bin":
+            dest = scene.drop_in_place_bin(held)
+        elif mode == "back":
+            dest = scene.put_back(held)
+        else:
+            raise AdapterError(f"place mode '{mode}'; allowed: bin, back")
+        t = move_time(home, dest, w.tool_speed_m_s, w.tool_accel_m_s2) * 2 + 0.5
+        self.gripper.reset()
+        self.teleport(home, 0.0)
+        if mode == "back" and held:
+            # a toy put back can roll on for a second; at a few cm/s the next frame is as good
+            scene.settle(0.6, still_m_s=0.03)
+        scene.sweep(self.held)
+        return Motion(t)
+
+    def home(self) -> Motion:
+        self.scene.thaw()
+        home = self.home_tip()
+        t = self._free_move(home)
+        if self._touching():
+            self.release_held()
+        self.gripper.reset()
+        self.teleport(home, 0.0)
+        return Motion(t)
