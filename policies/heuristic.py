@@ -18,7 +18,9 @@ One grasp per object, ranked by score: the blob's area relative to the largest b
 largest contour; with no near-square blob the ranking is exactly that.
 
 The closing direction comes from the edges of `cv2.boxPoints`, not from `minAreaRect`'s angle,
-whose range and width/height convention changed between OpenCV versions (see the notes).
+whose range and width/height convention changed between OpenCV versions (OpenCV 3 gave the angle
+of whichever side lay in [-90 deg, 0); later versions use another range), so it does not depend on
+the installed OpenCV.
 """
 
 from __future__ import annotations
