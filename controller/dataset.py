@@ -1,7 +1,7 @@
 """Writing a graspcell.dataset/1 directory: `info.json` plus append-only Parquet shards.
 
 The format itself (the layout, SCHEMA, the info keys, the journal's line encoding) and its reader live
-in policies/fcn/dataset.py, the one implementation that training and `graspcell dataset` both read
+in policies/dataset.py, the one implementation that training and `graspcell dataset` both read
 through; the writer takes its schema and constants from there, and the reader's names the jobs use
 (read_info, iter_rows, read_journal, SCHEMA, COLUMNS, JOURNAL) are importable from here too.
 
@@ -27,7 +27,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from adapters.core.errors import DatasetError, DatasetWriteError
-from policies.fcn.dataset import (  # noqa: F401  (COLUMNS, iter_rows: re-exported)
+from policies.dataset import (  # noqa: F401  (COLUMNS, iter_rows: re-exported)
     COLUMNS, FORMAT, INFO, JOURNAL, SCHEMA, SHARDS, iter_rows, read_info, read_journal, read_shard, row_to_json,
     shard_paths,
 )

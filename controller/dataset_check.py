@@ -22,7 +22,7 @@ import pyarrow.parquet as pq
 from adapters.core.errors import DatasetError
 from adapters.core.values import Outcome
 from controller.metrics import wilson
-from policies.fcn.dataset import (
+from policies.dataset import (
     BATCH_ROWS, FORMAT, JOURNAL, SCHEMA, decode_crop, iter_batches, read_info, read_journal, shard_paths,
 )
 

@@ -9,7 +9,7 @@ import pytest
 from controller import dataset as ds
 from controller.cli import main
 from controller.dataset_check import OUTCOMES, validate
-from policies.fcn.dataset import decode_crop
+from policies.dataset import decode_crop
 
 pytestmark = pytest.mark.sim
 

@@ -14,7 +14,7 @@ import pytest
 from controller import dataset as ds
 from controller.cli import main
 from controller.dataset_check import describe, validate
-from policies.fcn.dataset import decode_crop
+from policies.dataset import decode_crop
 from adapters.core.errors import DatasetError, DatasetWriteError
 from controller.listeners.recorder import encode_png
 

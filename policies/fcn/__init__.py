@@ -1,3 +1,3 @@
-"""The learned grasp policies (`fcn`, `sampling_cnn`): the network, its checkpoint files, the dataset format
-and the training data pipeline, training. Torch is imported here and nowhere else (dataset.py and config.py
-do without it)."""
+"""The learned grasp policies (`fcn`, `sampling_cnn`): the network, its checkpoint files, the training
+data pipeline over the dataset format (policies/dataset.py), training. Torch is imported here and
+nowhere else (config.py does without it, so choosing a policy in config never loads torch)."""

@@ -1,5 +1,5 @@
 """Training data: graspcell.dataset/1 directories read shard by shard, never all at once, through the
-format's one reader (policies/fcn/dataset.py).
+format's one reader (policies/dataset.py).
 
     mix = DataMix.open(["data/rigidsoft:0.5", "data/toys"], val_split=0.1, seed=0)
     for images, bins, labels in mix.batches("train", epoch=0, batch_size=128, input_px=80, augment=True):
@@ -27,7 +27,7 @@ import numpy as np
 
 from adapters.core.errors import DatasetError
 from policies import angles
-from policies.fcn.dataset import INFO, decode_crop, read_info, read_shard, shard_batches, shard_paths
+from policies.dataset import INFO, decode_crop, read_info, read_shard, shard_batches, shard_paths
 
 READ_COLUMNS = ["attempt", "angle", "label", "crop_png"]
 INDEX_COLUMNS = ["attempt", "label", "crop_px"]
