@@ -69,10 +69,10 @@ class Stamps(CycleListener):
     def __init__(self) -> None:
         self.t: list[float] = []
 
-    def on_trial_start(self, runner) -> None:
+    def on_trial_start(self, view) -> None:
         self.t.append(time.time())
 
-    def on_transition(self, runner, event, source, target, data) -> None:
+    def on_transition(self, view, event, source, target, data) -> None:
         self.t.append(time.time())
 
 
@@ -156,8 +156,8 @@ def overhead(attempts: int) -> dict:
     timer = HookTimer()
     original = bus_module.BusPublisher.on_run_start
 
-    def start_and_wrap(self, runner):
-        original(self, runner)
+    def start_and_wrap(self, view):
+        original(self, view)
         timer.wrap(self)
 
     off_start = time.perf_counter()

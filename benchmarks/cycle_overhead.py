@@ -6,7 +6,8 @@ Three figures, measured in the same process so that their ratios hold on a noisy
 - machine: the declared state machine alone, one cycle of events per loop (python-statemachine's cost);
 - adapters: the scripted adapter calls of one cycle made directly, no machine, no worker thread;
 - runner: the full cycle — runner, bounded calls on the worker thread, failure memory, verify step,
-  records and summaries, one listener — i.e. what `graspcell run` does per attempt;
+  the snapshot of each transition, records and summaries (the scoreboard), one listener — i.e. what
+  `graspcell run` does per attempt;
 - runner_pinned: the same with `[cycle] pin_cpu` (runner and worker threads on one CPU).
 Writes benchmarks/results/cycle_overhead.json.
 """
@@ -84,7 +85,7 @@ class Count(CycleListener):
     def __init__(self):
         self.n = 0
 
-    def on_attempt(self, runner, record):
+    def on_attempt(self, view, record):
         self.n += 1
 
 
@@ -92,7 +93,7 @@ def bench_runner(cycles: int, pin_cpu: int | None = None) -> float:
     cfg = config(cycles, pin_cpu)
     with Cell(cfg) as cell:
         counter = Count()
-        runner = Runner(cfg, cell, [counter])
+        runner = Runner(cell, [counter])
         start = time.perf_counter()
         runner.run(trials=1)
         elapsed = time.perf_counter() - start

@@ -29,7 +29,7 @@ import structlog
 import zenoh
 
 from controller import endpoints
-from adapters.core.errors import BusError
+from adapters.core.errors import BadInput, BusError
 
 log = structlog.get_logger("graspcell.bus")
 
@@ -72,6 +72,16 @@ class keys:
         return f"{ROOT}/{cell}/alive"
 
     @staticmethod
+    def dataset_attempt(cell: str = "*") -> str:
+        """A fleet worker's finished attempts, to the collection's recorder (controller/jobs/collect_fleet.py)."""
+        return f"{ROOT}/{cell}/dataset/attempt"
+
+    @staticmethod
+    def dataset_control(cell: str = "*") -> str:
+        """The collection recorder's `stop` to its workers."""
+        return f"{ROOT}/{cell}/dataset/control"
+
+    @staticmethod
     def cell_of(key: str) -> str | None:
         parts = str(key).split("/")
         return parts[1] if len(parts) > 2 and parts[0] == ROOT else None
@@ -88,6 +98,8 @@ class SessionPlan:
     require_connect: bool = False
     connect_timeout_s: float = 3.0
     fell_back_from: list[str] = field(default_factory=list)
+    section: str = "bus"
+    """The config section the endpoints came from, named in errors: `bus`, or `collect` (a fleet)."""
 
     def zenoh_config(self) -> zenoh.Config:
         conf = zenoh.Config()
@@ -104,8 +116,11 @@ class SessionPlan:
         for key, value in settings.items():
             try:
                 conf.insert_json5(key, json.dumps(value))
-            except zenoh.ZError as exc:  # the endpoints passed config validation; this is zenoh's word
-                raise BusError(f"bus.{key.split('/')[0]}: zenoh refused {value!r}: {_first_line(exc)}") from None
+            except zenoh.ZError as exc:
+                # [bus] endpoints passed config validation, so this is zenoh's word; [collect] ones reach
+                # zenoh unchecked, so a refusal there is bad input
+                error = BusError if self.section == "bus" else BadInput
+                raise error(f"{self.section}.{key.split('/')[0]}: zenoh refused {value!r}: {_first_line(exc)}") from None
         return conf
 
 
@@ -126,6 +141,11 @@ def plan_session(bus, *, listen: bool = True) -> SessionPlan:
         listen_on = kept
     return SessionPlan(bus.mode, listen_on, list(dict.fromkeys(connect)), bus.scouting,
                        bus.require_connect, bus.connect_timeout_s, fell_back)
+
+
+def peer_plan(listen: list[str], connect: list[str], section: str = "collect") -> SessionPlan:
+    """A peer session on the given endpoints, no scouting (a collection's recorder and its workers)."""
+    return SessionPlan("peer", list(listen), list(connect), section=section)
 
 
 def client_plan(connect: list[str], mode: str = "client", timeout_s: float = 3.0) -> SessionPlan:
@@ -151,7 +171,10 @@ class Publisher:
         return bool(self._pub.matching_status.matching)
 
     def put(self, payload: bytes, schema: str | None = None) -> None:
-        self._pub.put(payload, encoding=json_encoding(schema) if schema else None)
+        if schema:
+            self._pub.put(payload, encoding=json_encoding(schema))
+        else:
+            self._pub.put(payload)
 
     def put_bytes(self, payload: bytes, encoding: str) -> None:
         self._pub.put(payload, encoding=zenoh.Encoding(encoding))
@@ -176,6 +199,9 @@ class BusSession:
         try:
             session = zenoh.open(plan.zenoh_config())
         except zenoh.ZError as exc:
+            if plan.section != "bus":
+                raise BusError(f"{plan.section}: cannot open a zenoh session (listen {plan.listen}, "
+                               f"connect {plan.connect}): {_first_line(exc)}") from None
             if not plan.listen:   # a tool (watch, send) that found nobody to talk to
                 raise BusError(f"nothing answers at {', '.join(plan.connect)} ({_first_line(exc)}); is "
                                "`graspcell run` running with [bus] enabled? --connect picks another endpoint") from None
@@ -184,14 +210,15 @@ class BusSession:
         return cls(session, plan, name)
 
     # ------------------------------------------------------------ declarations
-    def publisher(self, key: str, *, reliable: bool = True) -> Publisher:
-        """`reliable`: BLOCK congestion (state, attempts, summaries); off: DROP (frames)."""
+    def publisher(self, key: str, *, reliable: bool = True, express: bool = True) -> Publisher:
+        """`reliable`: BLOCK congestion (state, attempts, summaries); off: DROP (frames). `express`: off
+        lets zenoh batch (a fleet's dataset attempts, where throughput matters more than latency)."""
         congestion = zenoh.CongestionControl.BLOCK if reliable else zenoh.CongestionControl.DROP
         # express: sent at once, not batched. Batching made a put ~2x cheaper for the runner thread
         # (0.5 against 1.1 ms per attempt) but its p99 latency 3-10 ms; express measured 1.9-2.7 ms
         # (benchmarks/bus_latency.py, quiet 2-core machine). On a cycle of seconds, latency matters more.
         pub = self.session.declare_publisher(key, congestion_control=congestion,
-                                             reliability=zenoh.Reliability.RELIABLE, express=True)
+                                             reliability=zenoh.Reliability.RELIABLE, express=express)
         self._keep(pub)
         return Publisher(pub, key)
 

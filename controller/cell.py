@@ -1,15 +1,19 @@
-"""The cell's adapters, built from config through the registries, with their lifecycle and hot swaps."""
+"""The cell's adapters, built from config through the registries, with their lifecycle and hot swaps.
+
+The cell is the one owner of the live config: `cell.cfg` follows both hot swaps, and the runner,
+the results and the bus's `info` read it there. Requests to swap are checked before they get here
+(controller.commands.check_gripper / check_policy).
+"""
 
 from __future__ import annotations
 
 from typing import Any
 
 from adapters.base import Gripper, World
-from adapters.core.profiles import check_finger_config
 from controller import registry
-from controller.config import Config, build_config
-from adapters.core.errors import ConfigError
+from controller.config import Config
 from policies.base import Policy
+
 
 class Cell:
     def __init__(self, cfg: Config):
@@ -42,32 +46,17 @@ class Cell:
         self.close()
 
     # ------------------------------------------------------------ hot swap
-    def check_gripper(self, name: Any) -> str:
-        return check_finger_config(name)
-
     def swap_gripper(self, name: str) -> None:
-        """Mount another finger configuration without restarting the world (call at a safe point)."""
-        new = self._make_gripper(self.check_gripper(name))
+        """Mount another finger configuration (a checked name) without restarting the world (call at a safe point)."""
+        new = self._make_gripper(name)
         new.open()
         self.world.mount(new)
         old, self.gripper = self.gripper, new
         old.close()
         self.cfg = self.cfg.replace(gripper=self.cfg.gripper.model_copy(update={"type": name}))
 
-    def check_policy(self, name: Any, model: Any = None) -> Config:
-        """The config the policy swap would run with; ConfigError when the request is not valid."""
-        if not isinstance(name, str):
-            raise ConfigError(f"policy name: must be a string; known: {', '.join(registry.policies.names())}")
-        if model is not None and not isinstance(model, str):
-            raise ConfigError("policy model: must be a path string")
-        raw = self.cfg.to_dict()
-        section = {"type": name} if name != self.cfg.policy.type else dict(raw["policy"])
-        if model is not None:
-            section["model"] = model
-        raw["policy"] = section
-        return build_config(raw, "policy command")
-
     def swap_policy(self, cfg: Config) -> None:
+        """Plan with the policy `cfg` describes (from controller.commands.check_policy)."""
         policy = self._make_policy(cfg)
         policy.load()
         self.policy, self.policy_name, self.cfg = policy, cfg.policy.type, self.cfg.replace(policy=cfg.policy)

@@ -1,13 +1,16 @@
-"""Requests from outside the runner thread (bus commands, signals), checked and queued for the runner.
+"""Requests from outside the runner thread (bus commands, signals, listeners), checked and queued for the runner.
 
-    desk = CommandDesk(runner, status=lambda: {...})
+    commands = CommandQueue()                       # the runner's mailbox: requests in, snapshots out
+    desk = CommandDesk(commands, status=lambda: {...})
     reply = desk.handle(b'{"command": "gripper", "args": {"name": "omni2"}}')
     # {"ok": True, "error": None, "command": "gripper", "applies": "at the next observe"}
 
-The runner takes queued requests only between adapter calls; the machine decides whether they act at
-once (safe points) or are held until the attempt in flight ends; hot swaps wait for the next observe.
-The desk answers at once with what will happen, from the runner's state as it reads it then; it
-never raises, so no payload can stop the cell.
+One table, `TABLE`, says for each command its arguments, how the desk answers it (from the runner's
+latest published `CycleView`, on whatever thread asks) and what it does on the runner thread. The
+runner takes queued requests only between adapter calls; the machine decides whether they act at
+once (its declared safe points) or are held until the attempt in flight ends; hot swaps wait for the
+next observe. The desk answers at once with what will happen; it never raises, so no payload can
+stop the cell.
 """
 
 from __future__ import annotations
@@ -15,23 +18,21 @@ from __future__ import annotations
 import json
 import queue
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Any, Callable, Protocol
 
 from adapters.core.errors import CommandError, ConfigError
+from adapters.core.profiles import check_finger_config
+from controller.config import Config
+from controller.machine import PickCycle
 from policies.config import model_path
 
 if TYPE_CHECKING:  # pragma: no cover
-    from controller.runner import Runner
+    from controller.listeners.base import CycleView
 
-COMMANDS = ("pause", "resume", "stop", "reset", "gripper", "policy", "status")
 MAX_PAYLOAD_BYTES = 8192
 """A command is a few dozen bytes; anything this big is a mistake or an attack."""
-SAFE_STATES = ("idle", "observe", "plan", "paused", "done")
-_ARGS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {   # command: (required, optional)
-    "gripper": (("name",), ()),
-    "policy": (("name",), ("model",)),
-}
 NOW, AFTER_ATTEMPT, NEXT_OBSERVE = "now", "after the attempt in flight", "at the next observe"
+ALREADY = "already requested"
 
 
 @dataclass(frozen=True)
@@ -41,8 +42,12 @@ class Request:
 
 
 class CommandQueue:
+    """The runner's mailbox, safe from any thread: requests go in (`put`), and the runner thread
+    publishes its latest `CycleView` for those outside to read (`latest`)."""
+
     def __init__(self) -> None:
         self._q: queue.SimpleQueue[Request] = queue.SimpleQueue()
+        self._view: CycleView | None = None
 
     def put(self, kind: str, **args: Any) -> None:
         self._q.put(Request(kind, args))
@@ -60,6 +65,139 @@ class CommandQueue:
             return self._q.get(timeout=timeout_s)
         except queue.Empty:
             return None
+
+    def publish(self, view: CycleView) -> None:
+        """Runner thread: the cycle as it is now (one reference assignment: readers see the old or the new)."""
+        self._view = view
+
+    def latest(self) -> CycleView | None:
+        """The runner's last published view; None before the run started."""
+        return self._view
+
+
+# ---------------------------------------------------------------- the checks (pure: any thread)
+
+
+def check_gripper(name: Any) -> str:
+    """`name` when it names a finger configuration; ConfigError listing the allowed ones otherwise."""
+    return check_finger_config(name)
+
+
+def check_policy(cfg: Config, name: Any, model: Any = None) -> Config:
+    """The config a policy swap of `cfg` would run with; ConfigError when the request is not valid."""
+    from controller import registry
+    from controller.config import build_config
+
+    if not isinstance(name, str):
+        raise ConfigError(f"policy name: must be a string; known: {', '.join(registry.policies.names())}")
+    if model is not None and not isinstance(model, str):
+        raise ConfigError("policy model: must be a path string")
+    raw = cfg.to_dict()
+    section = {"type": name} if name != cfg.policy.type else dict(raw["policy"])
+    if model is not None:
+        section["model"] = model
+    raw["policy"] = section
+    return build_config(raw, "policy command")
+
+
+# ---------------------------------------------------------------- the table
+
+
+class Steerable(Protocol):
+    """What a command acts on, on the runner thread (controller.runner.Runner)."""
+
+    @property
+    def cfg(self) -> Config: ...
+
+    def send(self, event: str, **data: Any) -> None:
+        """An event for the machine (TransitionNotAllowed when it does not apply in this state)."""
+
+    def stop_run(self) -> None:
+        """End the run with this trial."""
+
+    def hold_gripper(self, name: str) -> None:
+        """Swap the gripper at the next observe."""
+
+    def hold_policy(self, cfg: Config) -> None:
+        """Swap the policy at the next observe, to run with `cfg`."""
+
+
+Answer = tuple["dict[str, Any] | None", dict[str, Any]]
+"""The desk's answer: the args to queue (None: nothing to queue) and the reply's fields."""
+
+
+@dataclass(frozen=True)
+class Command:
+    name: str
+    required: tuple[str, ...] = ()
+    optional: tuple[str, ...] = ()
+    answer: Callable[["CycleView", dict[str, Any]], Answer] | None = None   # None: the desk's status
+    apply: Callable[[Steerable, dict[str, Any]], None] | None = None        # None: nothing to do
+
+
+def _applies(view: "CycleView") -> str:
+    return NOW if view.state in PickCycle.SAFE_POINTS else AFTER_ATTEMPT
+
+
+def _refuse_if_ending(view: "CycleView", kind: str) -> None:
+    if view.ending:
+        raise CommandError(f"{kind}: not allowed now: the trial is ending ({view.end_requested or 'stop'})")
+
+
+def _answer_end(view: "CycleView", args: dict[str, Any]) -> Answer:   # stop, reset
+    if view.ending:
+        return None, {"applies": ALREADY, "state": view.state}
+    return {}, {"applies": _applies(view), "state": view.state}
+
+
+def _answer_pause(view: "CycleView", args: dict[str, Any]) -> Answer:
+    _refuse_if_ending(view, "pause")
+    if view.state == "paused" or view.pause_requested:
+        return None, {"applies": ALREADY, "state": view.state}
+    return {}, {"applies": _applies(view), "state": view.state}
+
+
+def _answer_resume(view: "CycleView", args: dict[str, Any]) -> Answer:
+    _refuse_if_ending(view, "resume")
+    if view.state != "paused" and not view.pause_requested:
+        raise CommandError(f"resume: not allowed now: the cell is not paused (state {view.state})")
+    return {}, {"applies": NOW, "state": view.state}
+
+
+def _answer_gripper(view: "CycleView", args: dict[str, Any]) -> Answer:
+    _refuse_if_ending(view, "gripper")
+    name = check_gripper(args["name"])
+    return {"name": name}, {"applies": NEXT_OBSERVE, "gripper": name, "state": view.state}
+
+
+def _answer_policy(view: "CycleView", args: dict[str, Any]) -> Answer:
+    _refuse_if_ending(view, "policy")
+    model = args.get("model")
+    if model is not None and not model_path(model).is_file():
+        # checked here so the reply says so; the swap itself would only log its failure
+        raise CommandError(f"policy: model file '{model}' not found on the cell's host")
+    cfg = check_policy(view.cfg, args["name"], model)
+    return {"name": args["name"], "model": model}, {"applies": NEXT_OBSERVE, "policy": cfg.policy.type,
+                                                    "state": view.state}
+
+
+def _apply_stop(cycle: Steerable, args: dict[str, Any]) -> None:
+    cycle.stop_run()
+    cycle.send("stop", reason="stopped")
+
+
+TABLE: dict[str, Command] = {c.name: c for c in (
+    Command("pause", answer=_answer_pause, apply=lambda c, a: c.send("pause")),
+    Command("resume", answer=_answer_resume, apply=lambda c, a: c.send("resume")),
+    Command("stop", answer=_answer_end, apply=_apply_stop),
+    Command("reset", answer=_answer_end, apply=lambda c, a: c.send("stop", reason="reset")),
+    Command("gripper", ("name",), answer=_answer_gripper,
+            apply=lambda c, a: c.hold_gripper(check_gripper(a.get("name")))),
+    Command("policy", ("name",), ("model",), answer=_answer_policy,
+            apply=lambda c, a: c.hold_policy(check_policy(c.cfg, a.get("name"), a.get("model")))),
+    Command("status"),
+)}
+COMMANDS = tuple(TABLE)
 
 
 def parse_command(payload: bytes | str | None) -> Request:
@@ -89,7 +227,7 @@ def parse_command(payload: bytes | str | None) -> Request:
         args = {}
     if not isinstance(args, dict):
         raise CommandError(f"'args' must be a JSON object, got {type(args).__name__}")
-    required, optional = _ARGS.get(kind, ((), ()))
+    required, optional = TABLE[kind].required, TABLE[kind].optional
     unknown = sorted(set(args) - set(required) - set(optional))
     if unknown:
         allowed = ", ".join(required + optional) or "none"
@@ -104,10 +242,10 @@ def parse_command(payload: bytes | str | None) -> Request:
 
 
 class CommandDesk:
-    """Checks a command against the runner, queues it, and says whether and when it applies."""
+    """Checks a command against the runner's latest view, queues it, and says whether and when it applies."""
 
-    def __init__(self, runner: "Runner", status: Callable[[], dict[str, Any]]):
-        self.runner = runner
+    def __init__(self, commands: CommandQueue, status: Callable[[], dict[str, Any]]):
+        self.commands = commands
         self._status = status
 
     def handle(self, payload: bytes | str | None) -> dict[str, Any]:
@@ -124,38 +262,13 @@ class CommandDesk:
             return {"ok": False, "error": f"internal error: {type(exc).__name__}: {exc}", "command": request.kind}
 
     def _act(self, request: Request) -> dict[str, Any]:
-        r = self.runner
-        kind, state, machine = request.kind, r.state, r.machine
-        if kind == "status":
+        command = TABLE[request.kind]
+        if command.answer is None:
             return self._status()
-        stopping = r.stopping or bool(machine and machine.end_requested)
-        if kind in ("stop", "reset"):
-            if stopping:
-                return {"applies": "already requested", "state": state}
-            r.request(kind)
-            return {"applies": NOW if state in SAFE_STATES else AFTER_ATTEMPT, "state": state}
-        if stopping:
-            raise CommandError(f"{kind}: not allowed now: the trial is ending ({machine.end_requested or 'stop'})")
-        if kind == "pause":
-            if state == "paused" or (machine and machine.pause_requested):
-                return {"applies": "already requested", "state": state}
-            r.request("pause")
-            return {"applies": NOW if state in SAFE_STATES else AFTER_ATTEMPT, "state": state}
-        if kind == "resume":
-            if state != "paused" and not (machine and machine.pause_requested):
-                raise CommandError(f"resume: not allowed now: the cell is not paused (state {state})")
-            r.request("resume")
-            return {"applies": NOW, "state": state}
-        if kind == "gripper":
-            name = r.cell.check_gripper(request.args["name"])
-            r.request("gripper", name=name)
-            return {"applies": NEXT_OBSERVE, "gripper": name, "state": state}
-        if kind == "policy":
-            model = request.args.get("model")
-            if model is not None and not model_path(model).is_file():
-                # checked here so the reply says so; the swap itself would only log its failure
-                raise CommandError(f"policy: model file '{model}' not found on the cell's host")
-            cfg = r.cell.check_policy(request.args["name"], model)
-            r.request("policy", name=request.args["name"], model=request.args.get("model"))
-            return {"applies": NEXT_OBSERVE, "policy": cfg.policy.type, "state": state}
-        raise CommandError(f"unknown command '{kind}'")
+        view = self.commands.latest()
+        if view is None:
+            raise CommandError(f"{request.kind}: not allowed now: the cell is starting")
+        queued, reply = command.answer(view, request.args)
+        if queued is not None:
+            self.commands.put(request.kind, **queued)
+        return reply

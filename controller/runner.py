@@ -1,8 +1,14 @@
 """Drives the pick cycle: performs each state's work through bounded adapter calls and reports what
 happened to the machine as an event. One machine per trial; listeners see every transition.
 
-    runner = Runner(cfg, cell, listeners=[...])
+    runner = Runner(cell, listeners=[...], commands=CommandQueue())
     totals = runner.run(trials=1)
+    runner.scoreboard.records, runner.scoreboard.summaries
+
+The runner owns the cycle's state; the cell owns the live config (`runner.cfg` is `cell.cfg`); the
+scoreboard (controller/listeners/scoreboard.py) keeps the records and tallies. After every change
+the runner builds one `CycleView`, hands it to each listener and publishes it on its command queue,
+where threads outside (the bus's command desk) read it.
 """
 
 from __future__ import annotations
@@ -16,17 +22,17 @@ from typing import Any
 import structlog
 from statemachine.exceptions import TransitionNotAllowed
 
+from adapters.core.errors import AdapterError, AdapterTimeout, ConfigError
 from adapters.core.values import Observation, ToolTarget
 from controller.bounded import BoundedCaller, pin_current_thread
 from controller.cell import Cell
-from controller.commands import CommandQueue, Request
+from controller.commands import TABLE, CommandQueue, Request
 from controller.config import Config
-from adapters.core.errors import AdapterError, AdapterTimeout, ConfigError
 from controller.failure_memory import FailureMemory
-from controller.listeners.base import CycleListener, MachineBridge
+from controller.listeners.base import CycleListener, CycleView, MachineBridge
+from controller.listeners.scoreboard import Scoreboard
 from controller.machine import PickCycle
-from controller.metrics import Tally
-from controller.records import ChosenGrasp, attempt_record, trial_summary
+from controller.records import ChosenGrasp, attempt_record
 from controller.verify import Verifier
 from policies.base import tool_target
 
@@ -34,28 +40,27 @@ log = structlog.get_logger("graspcell.runner")
 
 
 class Runner:
-    def __init__(self, cfg: Config, cell: Cell, listeners: list[CycleListener] | None = None,
-                 commands: CommandQueue | None = None, keep_records: bool = True):
-        self.cfg = cfg
+    def __init__(self, cell: Cell, listeners: list[CycleListener] | None = None, *,
+                 commands: CommandQueue | None = None, scoreboard: Scoreboard | None = None,
+                 keep_records: bool = True, **legacy: Any):
+        if isinstance(cell, Config):
+            # the old form Runner(cfg, cell): kept only until tests/test_sim_world.py calls Runner(cell)
+            cell, listeners = _legacy_form(cell, listeners, legacy)
+        elif legacy:
+            raise TypeError(f"Runner: unexpected arguments {', '.join(legacy)}")
+        cfg = cell.cfg
         self.cell = cell
-        self.listeners = list(listeners or [])
         self.commands = commands or CommandQueue()
-        self.cell_id = cfg.cell.id
+        self.scoreboard = scoreboard or Scoreboard(keep_records=keep_records)
+        self.listeners = [self.scoreboard, *(listeners or [])]   # the scoreboard first: summaries read it
         self.caller = BoundedCaller(pin_cpu=cfg.cycle.pin_cpu)
         self.verifier = Verifier(cfg.verify)
         self.memory = FailureMemory(cfg.cycle.failure_memory_px, cfg.cycle.failure_memory_angle_deg)
         self.machine: PickCycle | None = None
+        self.view: CycleView | None = None
         self.trial = 0
         self.scene_seed = cfg.cell.seed
-        self.objects_placed = 0
-        self.objects_removed = 0
         self.objects_left: int | None = None
-        self.keep_records = keep_records   # off for long collections: the listeners keep what they need
-        self.records: list[dict[str, Any]] = []
-        self.attempts_made = 0
-        self.trial_tally = Tally()
-        self.run_tally = Tally()
-        self.summaries: list[dict[str, Any]] = []
         self.stopping = False
         self._pending_gripper: str | None = None
         self._pending_policy: Config | None = None
@@ -70,22 +75,19 @@ class Runner:
             "fault": self._do_fault, "paused": self._do_paused,
         }
 
-    # ------------------------------------------------------------ context for listeners
     @property
-    def gripper_name(self) -> str:
-        return self.cell.gripper.name
+    def cfg(self) -> Config:
+        """The live config: the cell's, which follows the hot swaps."""
+        return self.cell.cfg
 
     @property
-    def policy_name(self) -> str:
-        return self.cell.policy_name
-
-    @property
-    def state(self) -> str:
-        return self.machine.state if self.machine else "idle"
+    def records(self) -> list[dict[str, Any]]:
+        """The scoreboard's records (kept only until tests/test_sim_world.py reads runner.scoreboard)."""
+        return self.scoreboard.records
 
     # ------------------------------------------------------------ the run
     def run(self, trials: int = 1, forever: bool = False) -> dict[str, Any]:
-        self._emit("on_run_start", self)
+        self._emit("on_run_start", self._publish())
         unpinned = pin_current_thread(self.cfg.cycle.pin_cpu)
         try:
             done_trials = 0
@@ -98,27 +100,27 @@ class Runner:
             self.caller.close()
             if unpinned is not None:
                 os.sched_setaffinity(0, unpinned)
-        result = self.totals()
-        self._emit("on_run_end", self, result)
+        result = self.scoreboard.totals()
+        self._emit("on_run_end", self.view, result)
         return result
 
     def run_trial(self, trial: int) -> str | None:
+        cfg = self.cfg
         self.trial = trial
-        self.scene_seed = self.cfg.cell.seed + trial - 1
-        self.trial_tally = Tally()
+        self.scene_seed = cfg.cell.seed + trial - 1
         self.objects_left = None
         self.memory.clear()
         self._rng = random.Random(self.scene_seed)
-        c = self.cfg.cycle
+        c = cfg.cycle
         self.machine = PickCycle(
-            trial=trial, budget=self.cfg.task.attempts,
+            trial=trial, budget=cfg.task.attempts,
             consecutive_failures_limit=c.consecutive_failures_limit,
             consecutive_faults_limit=c.consecutive_faults_limit,
-            attempt_offset=self.attempts_made,
-            listeners=[MachineBridge(self)],
+            attempt_offset=self.scoreboard.attempts,
+            listeners=[MachineBridge(self._transitioned)],
         )
-        structlog.contextvars.bind_contextvars(cell=self.cell_id, trial=trial, attempt=None)
-        self._emit("on_trial_start", self)
+        structlog.contextvars.bind_contextvars(cell=cfg.cell.id, trial=trial, attempt=None)
+        self._emit("on_trial_start", self._publish())
         if self.stopping:
             self.machine.send("stop")
         while not self.machine.is_done:
@@ -126,17 +128,10 @@ class Runner:
             if self.machine.is_done:
                 break
             self._steps[self.machine.state]()
-        summary = trial_summary(trial, self.trial_tally, objects_left=self.objects_left, done=True, reason=self.machine.end_reason)
-        summary["scene_seed"] = self.scene_seed
-        self.summaries.append(summary)
-        self._emit("on_summary", self, summary)
+        summary = self.scoreboard.summary(self.view, done=True, reason=self.machine.end_reason)
+        self._emit("on_summary", self.view, summary)
         structlog.contextvars.unbind_contextvars("attempt")
         return self.machine.end_reason
-
-    def totals(self) -> dict[str, Any]:
-        out = self.run_tally.totals(placed=self.objects_placed, removed=self.objects_removed)
-        out["trials"] = len(self.summaries)
-        return out
 
     # ------------------------------------------------------------ one state's work each
     def _work(self, state: str, *calls):
@@ -154,7 +149,6 @@ class Runner:
         done = self._work("scene", (self.cell.world.new_scene, self.scene_seed))
         if done is None:
             return
-        self.objects_placed += done[0]
         self.objects_left = done[0]
         self.machine.send("start")
 
@@ -227,8 +221,6 @@ class Runner:
         if done is None:
             return
         motion, left = done
-        if self.objects_left is not None:
-            self.objects_removed += max(0, self.objects_left - left)
         self.objects_left = left
         self.machine.send("placed", duration_s=motion.duration_s, objects_left=left)
 
@@ -250,89 +242,94 @@ class Runner:
         return tool_target(grasp, obs, self.cfg.policy.pick_height_m)
 
     def _apply_swaps(self) -> None:
+        if self._pending_gripper is None and self._pending_policy is None:
+            return
+        timeouts = self.cfg.cycle.timeouts
         if self._pending_gripper is not None:
             name, self._pending_gripper = self._pending_gripper, None
             try:
-                self.caller.call(self.cfg.cycle.timeouts.observe, self.cell.swap_gripper, name)
-                self.cfg = self.cfg.replace(gripper=self.cell.cfg.gripper)   # results record the swap
+                self.caller.call(timeouts.observe, self.cell.swap_gripper, name)
                 log.info("gripper swapped", gripper=name)
             except AdapterError as exc:
                 log.error("gripper swap failed", gripper=name, error=str(exc))
         if self._pending_policy is not None:
             cfg, self._pending_policy = self._pending_policy, None
             try:
-                self.caller.call(self.cfg.cycle.timeouts.plan, self.cell.swap_policy, cfg)
-                self.cfg = self.cfg.replace(policy=cfg.policy)
+                self.caller.call(timeouts.plan, self.cell.swap_policy, cfg)
                 log.info("policy swapped", policy=cfg.policy.type)
             except AdapterError as exc:
                 log.error("policy swap failed", policy=cfg.policy.type, error=str(exc))
+        self._publish()
 
-    # ------------------------------------------------------------ requests from outside
-    def pending(self) -> dict[str, Any]:
-        """Requests taken but not applied yet (read from other threads; informational)."""
-        m = self.machine
-        out: dict[str, Any] = {}
-        if m is not None and m.pause_requested:
-            out["pause"] = True
-        if self.stopping or (m is not None and m.end_requested):
-            out["stop"] = (m.end_requested if m is not None and m.end_requested else "stopped")
-        gripper, policy = self._pending_gripper, self._pending_policy
-        if gripper is not None:
-            out["gripper"] = gripper
-        if policy is not None:
-            out["policy"] = policy.policy.type
-        return out
-
-    def request(self, kind: str, **args: Any) -> None:
-        """Thread-safe: queue a request for the runner thread."""
-        self.commands.put(kind, **args)
-
+    # ------------------------------------------------------------ requests (controller.commands.TABLE)
     def _take_commands(self) -> None:
         for request in self.commands.drain():
             self._handle(request)
 
     def _handle(self, request: Request) -> None:
         kind = request.kind
+        command = TABLE.get(kind)
+        if command is None or command.apply is None:
+            log.warning("unknown request ignored", request=kind)
+            return
         try:
-            if kind == "pause":
-                self.machine.send("pause")
-            elif kind == "resume":
-                self.machine.send("resume")
-            elif kind in ("stop", "reset"):
-                if kind == "stop":
-                    self.stopping = True
-                self.machine.send("stop", reason="stopped" if kind == "stop" else "reset")
-            elif kind == "gripper":
-                self._pending_gripper = self.cell.check_gripper(request.args.get("name"))
-            elif kind == "policy":
-                self._pending_policy = self.cell.check_policy(request.args.get("name"), request.args.get("model"))
-            else:
-                log.warning("unknown request ignored", request=kind)
+            command.apply(self, request.args)
         except TransitionNotAllowed:
-            log.info("request not applicable now", request=kind, state=self.state)
+            log.info("request not applicable now", request=kind, state=self.machine.state)
         except ConfigError as exc:
             log.warning("request refused", request=kind, error=str(exc))
+        self._publish()
+
+    # what the commands act on (controller.commands.Steerable)
+    def send(self, event: str, **data: Any) -> None:
+        self.machine.send(event, **data)
+
+    def stop_run(self) -> None:
+        self.stopping = True
+
+    def hold_gripper(self, name: str) -> None:
+        self._pending_gripper = name
+
+    def hold_policy(self, cfg: Config) -> None:
+        self._pending_policy = cfg
 
     # ------------------------------------------------------------ listener plumbing
+    def _publish(self) -> CycleView:
+        """Build the cycle's snapshot once, keep it for the listeners and publish it to other threads."""
+        m, cell = self.machine, self.cell
+        policy = self._pending_policy
+        view = CycleView(   # positional, in the order of its fields: this runs on every transition
+            cell.cfg.cell.id, self.trial, self.scene_seed,
+            m.current_state_value if m is not None else "idle",               # state
+            m.attempt_number if m is not None else None,                       # attempt
+            cell.gripper.name, cell.policy_name, self.objects_left,
+            m is not None and m.pause_requested,                               # pause_requested
+            m.end_requested if m is not None else None,                        # end_requested
+            self.stopping, self._pending_gripper,
+            policy.policy.type if policy is not None else None,                # pending_policy
+            cell.cfg)
+        self.view = view
+        self.commands.publish(view)
+        return view
+
     def _transitioned(self, event: str, source: str, target: str, data: dict[str, Any]) -> None:
-        m = self.machine
-        structlog.contextvars.bind_contextvars(attempt=m.attempt_number)
-        self._emit("on_transition", self, event, source, target, data)
-        finished = m.take_finished()
+        view = self._publish()
+        structlog.contextvars.bind_contextvars(attempt=view.attempt)
+        self._emit("on_transition", view, event, source, target, data)
+        finished = self.machine.take_finished()
         if finished is not None:
-            record = attempt_record(finished, trial=self.trial, gripper=self.gripper_name,
-                                    policy=self.policy_name, scene_seed=self.scene_seed,
-                                    objects=self.cfg.task.objects)
-            self.attempts_made += 1
-            if self.keep_records:
-                self.records.append(record)
-            self.trial_tally.add(record)
-            self.run_tally.add(record)
-            self._emit("on_attempt", self, record)
-            summary = trial_summary(self.trial, self.trial_tally, objects_left=self.objects_left,
-                                    done=False, reason=None)
-            self._emit("on_summary", self, summary)
+            record = attempt_record(finished, trial=view.trial, gripper=view.gripper, policy=view.policy,
+                                    scene_seed=view.scene_seed, objects=view.cfg.task.objects)
+            self._emit("on_attempt", view, record)
+            self._emit("on_summary", view, self.scoreboard.summary(view, done=False, reason=None))
 
     def _emit(self, hook: str, *args: Any) -> None:
         for listener in self.listeners:
             getattr(listener, hook)(*args)
+
+
+def _legacy_form(cfg: Config, cell: Any, extra: dict[str, Any]) -> tuple[Cell, None]:
+    if not isinstance(cell, Cell) or cell.cfg is not cfg or extra:
+        raise TypeError("Runner(cell, listeners, commands=..., scoreboard=...): the cell owns the config; "
+                        "the old form Runner(cfg, cell) takes nothing else, and cfg must be cell.cfg")
+    return cell, None

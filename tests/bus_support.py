@@ -128,22 +128,17 @@ class CellThread:
     started: list["CellThread"] = []   # for the teardown fixture: no cell outlives its test
 
     def __init__(self, cfg, **kwargs: Any):
+        from controller.commands import CommandQueue
         from controller.jobs.run import run_job
-        from controller.listeners.base import CycleListener
 
         self.totals: dict[str, Any] | None = None
         self.error: BaseException | None = None
-        self.runner = None
-        owner = self
-
-        class _Grab(CycleListener):
-            def on_run_start(self, runner) -> None:
-                owner.runner = runner
+        self.commands = CommandQueue()   # the runner's own: the teardown steers through it
 
         def target() -> None:
             try:
                 self.totals = run_job(cfg, install_signals=False, print_table=lambda _t: None,
-                                      listeners=[_Grab()], **kwargs)
+                                      commands=self.commands, **kwargs)
             except BaseException as exc:  # noqa: BLE001 - re-raised by join()
                 self.error = exc
 
@@ -159,8 +154,8 @@ class CellThread:
 
     def abandon(self) -> None:
         """Teardown for a test that failed before stopping its cell: stop it without the bus."""
-        if self.thread.is_alive() and self.runner is not None:
-            self.runner.request("stop")
+        if self.thread.is_alive():
+            self.commands.put("stop")
             self.thread.join(20.0)
 
     def join(self, timeout_s: float = 20.0) -> dict[str, Any]:

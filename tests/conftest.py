@@ -8,6 +8,7 @@ from typing import Any
 import pytest
 import structlog
 
+from controller.commands import CommandQueue
 from controller.config import build_config
 from controller.listeners.base import CycleListener
 
@@ -35,14 +36,16 @@ def scripted_config(**sections: dict[str, Any]):
 
 
 class Trace(CycleListener):
-    """Records every transition (with the gripper mounted at that moment), attempt and summary."""
+    """Records every transition (with the gripper mounted at that moment), attempt and summary; steers
+    the run through its command queue (`on_enter`: target state -> callable(commands), called once)."""
 
     def __init__(self, on_enter: dict[str, Any] | None = None):
         self.transitions: list[tuple[str, str, str]] = []
         self.grippers: list[tuple[str, str]] = []
         self.attempts: list[dict[str, Any]] = []
         self.summaries: list[dict[str, Any]] = []
-        self.on_enter = on_enter or {}   # target state -> callable(runner), called once
+        self.on_enter = on_enter or {}
+        self.commands = CommandQueue()   # give it to the runner: Runner(cell, [trace], commands=trace.commands)
 
     @property
     def states(self) -> list[str]:
@@ -57,17 +60,17 @@ class Trace(CycleListener):
     def events(self) -> list[str]:
         return [e for e, _, _ in self.transitions]
 
-    def on_transition(self, runner, event, source, target, data):
+    def on_transition(self, view, event, source, target, data):
         self.transitions.append((event, source, target))
-        self.grippers.append((target, runner.gripper_name))
+        self.grippers.append((target, view.gripper))
         hook = self.on_enter.pop(target, None)
         if hook is not None:
-            hook(runner)
+            hook(self.commands)
 
-    def on_attempt(self, runner, record):
+    def on_attempt(self, view, record):
         self.attempts.append(record)
 
-    def on_summary(self, runner, summary):
+    def on_summary(self, view, summary):
         self.summaries.append(summary)
 
 
@@ -79,7 +82,7 @@ def run_scripted(trials: int = 1, trace: Trace | None = None, **sections: dict[s
     cfg = scripted_config(**sections)
     trace = trace or Trace()
     with Cell(cfg) as cell:
-        runner = Runner(cfg, cell, [trace])
+        runner = Runner(cell, [trace], commands=trace.commands)
         totals = runner.run(trials=trials)
     return trace, runner, totals
 

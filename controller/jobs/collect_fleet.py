@@ -26,13 +26,14 @@ from pathlib import Path
 from typing import Any
 
 import structlog
-import zenoh
 
+from adapters.core.errors import RunFailure
+from controller.bus import BusSession, keys, peer_plan
 from controller.config import Config
 from controller.dataset import COLUMNS
-from adapters.core.errors import RunFailure
-from controller.jobs.collect import CollectProgress, _counts, open_writer
-from controller.jobs.collect_worker import ATTEMPT_SCHEMA, CONTROL_SCHEMA, control_key, open_session, worker_process
+from controller.jobs.collect_lib import CollectProgress, dataset_counts, open_writer
+from controller.jobs.collect_worker import ATTEMPT_SCHEMA, CONTROL_SCHEMA, worker_process
+from controller.signals import stop_on_signals
 
 log = structlog.get_logger("graspcell.collect")
 
@@ -85,7 +86,8 @@ def collect_fleet(cfg: Config, out: str | Path, *, resume: bool = False, name: s
     writer = open_writer(cfg, out, resume=resume, name=name)
     fleet = FleetRecorder(cfg, writer)
     stop_requested = threading.Event()
-    restore = _stop_on_signals(stop_requested) if install_signals else None
+    # SIGINT/SIGTERM: stop collecting; the workers finish their attempt in flight and the dataset is flushed
+    restore = stop_on_signals(stop_requested.set) if install_signals else None
     try:
         fleet.run(stop_requested, show_progress)
     finally:
@@ -93,7 +95,7 @@ def collect_fleet(cfg: Config, out: str | Path, *, resume: bool = False, name: s
             restore()
         fleet.end_workers()
         writer.close()
-    return {**_counts(writer), **fleet.stats}
+    return {**dataset_counts(writer), **fleet.stats}
 
 
 class FleetRecorder:
@@ -120,11 +122,10 @@ class FleetRecorder:
                                        overrides=list(self.cfg.overrides))
         log.info("collect fleet", out=str(w.root), name=self.dataset, have=w.attempts, target=self.target,
                  workers=c.workers, listen=self.listen, session=self.session, resolved=self.cfg.to_dict())
-        with open_session(self.listen, list(c.connect)) as zs, \
+        with BusSession.open(peer_plan(self.listen, list(c.connect)), name=self.cfg.cell.id) as bus, \
                 CollectProgress(self.target, w.attempts, w.successes, show_progress) as self._progress:
-            sub = zs.declare_subscriber("graspcell/*/dataset/attempt", self._on_sample)
-            control = zs.declare_publisher(control_key(self.cfg.cell.id), congestion_control=zenoh.CongestionControl.BLOCK,
-                                           reliability=zenoh.Reliability.RELIABLE)
+            bus.subscriber(keys.dataset_attempt(), self._on_sample)
+            control = bus.publisher(keys.dataset_control(self.cfg.cell.id), express=False)
             try:
                 if w.attempts < self.target:
                     for worker in self.workers:
@@ -140,9 +141,7 @@ class FleetRecorder:
                     self._take(_drain(self._inbox, timeout_s=0.2))
                 self._take(_drain(self._inbox, timeout_s=0.2))
             finally:
-                self._closing.set()
-                sub.undeclare()
-                control.undeclare()
+                self._closing.set()   # before the session closes: a callback waiting on a full inbox lets go
 
     def end_workers(self) -> None:
         """Terminate the workers still running (past the grace period, or after an error) and reap them all."""
@@ -153,7 +152,7 @@ class FleetRecorder:
             if worker.process is not None:
                 worker.process.join(timeout=10)
 
-    def _on_sample(self, sample: zenoh.Sample) -> None:
+    def _on_sample(self, sample) -> None:
         item = sample.payload.to_bytes()
         while not self._closing.is_set():   # a full inbox blocks zenoh, and BLOCK congestion the publishers
             try:
@@ -226,20 +225,3 @@ def _supervise(workers: list[_Worker], start, max_restarts: int, stats: dict[str
         stats["restarts"] += 1
         log.warning("worker died; restarting", rank=w.rank, cause=cause, restart=w.restarts)
         start(w)
-
-
-def _stop_on_signals(event: threading.Event):
-    """SIGINT/SIGTERM: stop collecting; the workers finish their attempt in flight and the dataset is flushed."""
-    import signal
-
-    if threading.current_thread() is not threading.main_thread():
-        return None
-
-    def handler(signum, _frame):
-        if event.is_set():
-            raise KeyboardInterrupt
-        log.info("stop requested", signal=signal.Signals(signum).name)
-        event.set()
-
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    return lambda: [signal.signal(s, h) for s, h in old.items()]

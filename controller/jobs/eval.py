@@ -30,6 +30,7 @@ from controller.jobs.eval_report import (clutter_table, group_runs, level_of, pl
                                          single_table)
 from controller.listeners.base import CycleListener
 from controller.listeners.log import LogListener
+from controller.listeners.scoreboard import Scoreboard
 from controller.metrics import totals, wilson
 from controller.results import prepare_out_dir, results_document, write_results
 from controller.runner import Runner
@@ -56,9 +57,9 @@ def eval_single(cfg: Config, *, out: str | Path, seeds: list[int] | None = None,
     for seed in seeds:
         for name in names:
             run_cfg = derive(base, {"task": {"objects": name}, "cell": {"seed": seed}})
-            runner = run_cell(run_cfg, listeners)
-            tagged = [{**r, "object": name, "level": level_of(name), "seed": seed} for r in runner.records]
-            end = runner.summaries[-1] if runner.summaries else {}
+            board = run_cell(run_cfg, listeners)
+            tagged = [{**r, "object": name, "level": level_of(name), "seed": seed} for r in board.records]
+            end = board.summaries[-1] if board.summaries else {}
             runs.append({"object": name, "level": level_of(name), "seed": seed, "scene_seed": end.get("scene_seed"),
                          "attempted": len(tagged), "not_attempted": max(0, n - len(tagged)),
                          "reason": end.get("reason")})
@@ -101,10 +102,9 @@ def eval_clutter(cfg: Config, *, out: str | Path, seeds: list[int] | None = None
     records: list[dict[str, Any]] = []
     doc: dict[str, Any] = {}
     for seed in seeds:
-        counts = TrialCounts()
-        runner = run_cell(derive(base, {"cell": {"seed": seed}}), [counts, *(listeners or [])])
-        records += [{**r, "seed": seed} for r in runner.records]
-        trials += [{**s, "seed": seed} for s in counts.trials]
+        board = run_cell(derive(base, {"cell": {"seed": seed}}), listeners)
+        records += [{**r, "seed": seed} for r in board.records]
+        trials += [{**s, "seed": seed} for s in board.trials]
         doc = _clutter_document(base, protocol, trials, records)
         write_results(out_dir, doc, clutter_table(doc))
     table = clutter_table(doc)  # as written after the last run
@@ -139,32 +139,12 @@ def _clutter_document(base: Config, protocol: dict[str, Any], trials: list[dict[
 # ---------------------------------------------------------------- running and config
 
 
-class TrialCounts(CycleListener):
-    """Objects placed and removed in each trial (the runner keeps only the run's sums)."""
-
-    def __init__(self):
-        self.trials: list[dict[str, Any]] = []
-        self._start = (0, 0)
-
-    def on_trial_start(self, runner) -> None:
-        self._start = (runner.objects_placed, runner.objects_removed)
-
-    def on_summary(self, runner, summary) -> None:
-        if not summary["done"]:
-            return
-        placed = runner.objects_placed - self._start[0]
-        removed = runner.objects_removed - self._start[1]
-        self.trials.append({**summary, "objects_placed": placed, "objects_removed": removed,
-                            "declutter_rate": removed / placed if placed else 0.0,
-                            "declutter_rate_ci95": list(wilson(removed, placed))})
-
-
-def run_cell(cfg: Config, listeners: list[CycleListener] | None = None) -> Runner:
-    """One run of the ordinary cycle on a fresh cell; the runner keeps its records and summaries."""
+def run_cell(cfg: Config, listeners: list[CycleListener] | None = None) -> Scoreboard:
+    """One run of the ordinary cycle on a fresh cell; its scoreboard (records, summaries, trials)."""
     with Cell(cfg) as cell:
-        runner = Runner(cfg, cell, [LogListener(), *(listeners or [])])
+        runner = Runner(cell, [LogListener(), *(listeners or [])])
         runner.run(trials=cfg.task.trials)
-    return runner
+    return runner.scoreboard
 
 
 def single_objects(cfg: Config) -> list[str]:

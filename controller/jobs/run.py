@@ -12,39 +12,41 @@ exits 0. A second signal stops at once (exit 130).
 
 from __future__ import annotations
 
-import signal
-import threading
 from pathlib import Path
 from typing import Any
 
 import structlog
 
 from controller.cell import Cell
+from controller.commands import CommandQueue
 from controller.config import Config
 from controller.listeners.base import CycleListener
 from controller.listeners.log import LogListener
 from controller.results import prepare_out_dir, results_document, summary_table, write_results
 from controller.runner import Runner
+from controller.signals import stop_on_signals
 
 log = structlog.get_logger("graspcell.run")
 
 
 def run_job(cfg: Config, *, trials: int | None = None, forever: bool = False, out: str | Path | None = None,
             listeners: list[CycleListener] | None = None, install_signals: bool = True,
-            print_table=print) -> dict[str, Any]:
+            print_table=print, commands: CommandQueue | None = None) -> dict[str, Any]:
+    """Runs the cell; `commands` steers it from outside (a thread of the caller's, a test), like the bus does."""
     out_dir = prepare_out_dir(out) if out is not None else None
     trials = trials or cfg.task.trials
     log.info("config", cell=cfg.cell.id, source=cfg.source, overrides=list(cfg.overrides), resolved=cfg.to_dict())
     all_listeners: list[CycleListener] = [LogListener(), *(listeners or [])]
+    commands = commands or CommandQueue()
     bus = _open_bus(cfg)
     try:
         if bus is not None:
             from controller.listeners.bus import BusPublisher
 
-            all_listeners.append(BusPublisher(bus, cfg))
+            all_listeners.append(BusPublisher(bus, cfg, commands))
         with Cell(cfg) as cell:
-            runner = Runner(cfg, cell, all_listeners)
-            restore = _stop_on_signals(runner) if install_signals else None
+            runner = Runner(cell, all_listeners, commands=commands)
+            restore = stop_on_signals(lambda: commands.put("stop")) if install_signals else None
             try:
                 totals = runner.run(trials=trials, forever=forever)
             finally:
@@ -57,7 +59,8 @@ def run_job(cfg: Config, *, trials: int | None = None, forever: bool = False, ou
     table = summary_table(totals, title=f"graspcell run — cell {cfg.cell.id}")
     print_table(table)
     if out_dir is not None:
-        doc = results_document(resolved, totals, runner.records, trials=runner.summaries)
+        board = runner.scoreboard
+        doc = results_document(resolved, totals, board.records, trials=board.summaries)
         path = write_results(out_dir, doc, table)
         log.info("results written", path=str(path))
     return totals
@@ -71,25 +74,3 @@ def _open_bus(cfg: Config):
     bus = BusSession.open(cfg.bus, name=cfg.cell.id)
     log.info("bus open", cell=cfg.cell.id, mode=bus.plan.mode, listen=bus.plan.listen, connect=bus.plan.connect)
     return bus
-
-
-def _stop_on_signals(runner: Runner):
-    """SIGINT/SIGTERM: finish the attempt at a safe point, then stop. A second one: stop now."""
-    if threading.current_thread() is not threading.main_thread():
-        return None
-    hits = {"n": 0}
-
-    def handler(signum, _frame):
-        hits["n"] += 1
-        if hits["n"] > 1:
-            raise KeyboardInterrupt
-        log.info("stop requested", signal=signal.Signals(signum).name)
-        runner.request("stop")
-
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-
-    def restore():
-        for s, h in old.items():
-            signal.signal(s, h)
-
-    return restore

@@ -1,13 +1,15 @@
 """The cell on the bus, as a listener: status streams out, commands in; no state knows it exists.
 
+    commands = CommandQueue()
     with BusSession.open(cfg.bus, name=cfg.cell.id) as bus:
-        runner = Runner(cfg, cell, listeners=[BusPublisher(bus, cfg)])
+        runner = Runner(cell, listeners=[BusPublisher(bus, cfg, commands)], commands=commands)
         runner.run()
 
 On run start it declares the publishers, the `cmd` and `info` queryables, a queryable over
 `status/**` that answers late joiners with the last message of each status key, and the liveliness
 token `alive`. Publishing happens on the runner thread, right after the transition it reports; the
-queryables answer on zenoh's threads and only read what the runner thread wrote, under a lock.
+queryables answer on zenoh's threads and read only what the runner thread published: the last
+message of each key (under a lock) and the runner's latest `CycleView` (`commands.latest()`).
 """
 
 from __future__ import annotations
@@ -17,30 +19,27 @@ import platform
 import threading
 import time
 from importlib import metadata
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import structlog
 import zenoh
 
 from controller import messages as msgs
 from controller.bus import BusSession, Publisher, json_encoding, keys
-from controller.commands import CommandDesk
-from controller.listeners.base import CycleListener
-
-if TYPE_CHECKING:  # pragma: no cover
-    from controller.runner import Runner
+from controller.commands import CommandDesk, CommandQueue
+from controller.listeners.base import CycleListener, CycleView
 
 log = structlog.get_logger("graspcell.bus")
 
 
 class BusPublisher(CycleListener):
-    def __init__(self, bus: BusSession, cfg):
+    def __init__(self, bus: BusSession, cfg, commands: CommandQueue):
         self.bus = bus
         self.bus_cfg = cfg.bus
         self.cell = cfg.cell.id
         self.seq = msgs.Sequencer()
-        self.runner: "Runner | None" = None
-        self.desk: CommandDesk | None = None
+        self.commands = commands
+        self.desk = CommandDesk(commands, self._status)
         self._pubs: dict[str, Publisher] = {}
         self._last: dict[str, dict[str, Any]] = {}   # status key -> its last message (late joiners)
         self._lock = threading.Lock()
@@ -50,11 +49,9 @@ class BusPublisher(CycleListener):
         self.published = 0
 
     # ------------------------------------------------------------ lifecycle
-    def on_run_start(self, runner: "Runner") -> None:
+    def on_run_start(self, view: CycleView) -> None:
         from controller.results import code_version
 
-        self.runner = runner
-        self.desk = CommandDesk(runner, self._status)
         self._started_t = time.time()
         self._versions = {"graspcell": code_version(), "python": platform.python_version(),
                           "eclipse-zenoh": _version("eclipse-zenoh"),
@@ -76,33 +73,32 @@ class BusPublisher(CycleListener):
             matched = self.bus.wait_matched(self._pubs[keys.state(c)], self.bus_cfg.match_wait_s)
             log.debug("state subscribers", matched=matched)
 
-    def on_run_end(self, runner: "Runner", totals: dict[str, Any]) -> None:
+    def on_run_end(self, view: CycleView, totals: dict[str, Any]) -> None:
         log.debug("bus publisher done", published=self.published, put_errors=self._put_errors)
 
     # ------------------------------------------------------------ status out
-    def on_trial_start(self, runner: "Runner") -> None:
-        self._publish_state(runner, event="trial_start", prev=None, state=runner.state)
+    def on_trial_start(self, view: CycleView) -> None:
+        self._publish_state(view, event="trial_start", prev=None, state=view.state)
 
-    def on_transition(self, runner: "Runner", event: str, source: str, target: str, data: dict[str, Any]) -> None:
-        self._publish_state(runner, event=event, prev=source, state=target)
+    def on_transition(self, view: CycleView, event: str, source: str, target: str, data: dict[str, Any]) -> None:
+        self._publish_state(view, event=event, prev=source, state=target)
         if event == "observed" and keys.frames(self.cell) in self._pubs and "observation" in data:
             self._publish_frame(data["observation"])
 
-    def on_attempt(self, runner: "Runner", record: dict[str, Any]) -> None:
+    def on_attempt(self, view: CycleView, record: dict[str, Any]) -> None:
         key = keys.attempt(self.cell)
         self._put(key, msgs.attempt_message(self.cell, self.seq.next(key), record), msgs.ATTEMPT)
 
-    def on_summary(self, runner: "Runner", summary: dict[str, Any]) -> None:
+    def on_summary(self, view: CycleView, summary: dict[str, Any]) -> None:
         key = keys.summary(self.cell)
         self._put(key, msgs.summary_message(self.cell, self.seq.next(key), summary), msgs.SUMMARY)
 
-    def _publish_state(self, runner: "Runner", *, event: str | None, prev: str | None, state: str) -> None:
+    def _publish_state(self, view: CycleView, *, event: str | None, prev: str | None, state: str) -> None:
         key = keys.state(self.cell)
-        m = runner.machine
         message = msgs.state_message(
             self.cell, self.seq.next(key), state=state, prev=prev, event=event,
-            attempt=m.attempt_number if m else None, gripper=runner.gripper_name, policy=runner.policy_name,
-            trial=runner.trial, objects_left=runner.objects_left, pending=runner.pending())
+            attempt=view.attempt, gripper=view.gripper, policy=view.policy,
+            trial=view.trial, objects_left=view.objects_left, pending=view.pending)
         self._put(key, message, msgs.STATE)
 
     def _put(self, key: str, message: dict[str, Any], schema: str) -> None:
@@ -138,11 +134,10 @@ class BusPublisher(CycleListener):
             log.warning("command refused", cell=self.cell, command=body.get("command"), error=body["error"])
 
     def _on_info(self, query: zenoh.Query) -> None:
-        r = self.runner
         key = keys.info(self.cell)
         message = msgs.info_message(
-            # the cell's config follows both hot swaps (the runner's follows only policy swaps)
-            self.cell, self.seq.next(key), config=r.cell.cfg.to_dict(), versions=self._versions,
+            # the live config: the cell's, which follows both hot swaps
+            self.cell, self.seq.next(key), config=self.commands.latest().cfg.to_dict(), versions=self._versions,
             keys={"state": keys.state(self.cell), "attempt": keys.attempt(self.cell),
                   "summary": keys.summary(self.cell), "frames": keys.frames(self.cell),
                   "cmd": keys.cmd(self.cell), "info": key, "alive": keys.alive(self.cell)},
@@ -164,13 +159,12 @@ class BusPublisher(CycleListener):
         query.reply(key, msgs.encode(message), encoding=json_encoding(msgs.REPLY))
 
     def _status(self) -> dict[str, Any]:
-        r = self.runner
+        view = self.commands.latest()
         with self._lock:
             summary = self._last.get(keys.summary(self.cell))
-        m = r.machine
-        return {"state": r.state, "trial": r.trial, "attempt": m.attempt_number if m else None,
-                "gripper": r.gripper_name, "policy": r.policy_name, "objects_left": r.objects_left,
-                "pending": r.pending(), "summary": summary}
+        return {"state": view.state, "trial": view.trial, "attempt": view.attempt,
+                "gripper": view.gripper, "policy": view.policy, "objects_left": view.objects_left,
+                "pending": view.pending, "summary": summary}
 
 
 def _version(dist: str) -> str:

@@ -5,7 +5,7 @@ ChosenGrasp, not the rounded copy in the attempt record). The crop is centred on
 the fingertips' footprint: `crop_px_1280` pixels (160 by default) at 1280 px frame width, scaled with the
 frame's width; what falls outside the frame is white, like the bin's floor.
 
-    recorder = DatasetRecorder(sink, crop_px_1280=160)   # sink(row, observation) -> keep going?
+    recorder = DatasetRecorder(sink, commands, crop_px_1280=160)   # sink(row, observation) -> keep going?
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 from adapters.core.values import Observation, Outcome
+from controller.commands import CommandQueue
 from controller.listeners.base import CycleListener
 from controller.records import ChosenGrasp
 
@@ -72,32 +73,34 @@ def build_row(record: dict[str, Any], chosen: ChosenGrasp, observation: Observat
 
 
 class DatasetRecorder(CycleListener):
-    """Feeds `sink` one row per finished attempt; asks the runner to stop once `sink` says enough.
+    """Feeds `sink` one row per finished attempt; puts `stop` on the runner's command queue once
+    `sink` says enough.
 
     A stop request is honoured at the next safe point, so no new attempt begins after it."""
 
-    def __init__(self, sink: Sink, crop_px_1280: int = 160):
+    def __init__(self, sink: Sink, commands: CommandQueue, crop_px_1280: int = 160):
         self.sink = sink
+        self.commands = commands
         self.crop_px_1280 = crop_px_1280
         self._observation: Observation | None = None
         self._chosen: ChosenGrasp | None = None
         self.rows = 0
         self.stop_asked = False
 
-    def on_transition(self, runner, event, source, target, data) -> None:
+    def on_transition(self, view, event, source, target, data) -> None:
         if event == "observed" and "observation" in data:
             self._observation = data["observation"]
         elif event == "planned":
             self._chosen = data.get("grasp")
 
-    def on_attempt(self, runner, record) -> None:
+    def on_attempt(self, view, record) -> None:
         if self._observation is None or not isinstance(self._chosen, ChosenGrasp):
             return  # cannot happen in the cycle: every attempt begins with observed and planned
         row = build_row(record, self._chosen, self._observation, self.crop_px_1280)
         self.rows += 1
         if not self.sink(row, self._observation) and not self.stop_asked:
             self.stop_asked = True
-            runner.request("stop")
+            self.commands.put("stop")
 
 
 def _jsonable(value: Any) -> Any:

@@ -1,0 +1,116 @@
+"""What the collection jobs share: seeds, the cell's config, the dataset writer, one cell run, the progress bar.
+
+Used by the single-process job (controller/jobs/collect.py), the fleet's recorder
+(controller/jobs/collect_fleet.py) and its workers (controller/jobs/collect_worker.py); it imports none of them.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controller.cell import Cell
+from controller.commands import CommandQueue
+from controller.config import Config
+from controller.listeners.base import CycleListener
+from controller.listeners.idle_guard import IdleGuard
+from controller.results import code_version
+from controller.runner import Runner
+from controller.signals import stop_on_signals
+
+
+def derive_seed(base: int, session: int, rank: int, restart: int) -> int:
+    """A cell's seed from the base seed, the writing session, the worker's rank and its restarts:
+    resumed sessions and restarted workers never replay the scenes of earlier ones."""
+    return int(np.random.SeedSequence([base, session, rank, restart]).generate_state(1)[0])
+
+
+def cell_config(cfg: Config, *, seed: int, cell_id: str | None = None) -> Config:
+    """`cfg` with the cell's seed (and the policy's own seed, when it has one) set from `seed`."""
+    cell = cfg.cell.model_copy(update={"seed": seed, **({"id": cell_id} if cell_id else {})})
+    policy = cfg.policy
+    if getattr(policy, "seed", None) is not None:
+        policy = policy.model_copy(update={"seed": derive_seed(policy.seed, seed, 0, 0)})
+    return cfg.replace(cell=cell, policy=policy)
+
+
+def open_writer(cfg: Config, out: str | Path, *, resume: bool, name: str | None):
+    from controller.dataset import DatasetWriter  # pyarrow: only the process that writes needs it
+
+    gripper = getattr(cfg.gripper, "config_id", cfg.gripper.type)
+    return DatasetWriter(out, name=cfg.collect.name or name or Path(out).name, gripper=gripper,
+                         objects=cfg.task.objects, config=cfg.to_dict(), code_version=code_version(),
+                         resume=resume, shard_rows=cfg.collect.shard_rows, shard_age_s=cfg.collect.shard_age_s).open()
+
+
+def run_cell(cfg: Config, listeners: list[CycleListener], commands: CommandQueue,
+             install_signals: bool = True) -> dict[str, Any]:
+    """Trials, one after another (a new scene each), until a listener, a signal or whoever holds
+    `commands` asks to stop; RunFailure when the scenes kept ending without an attempt
+    (`[collect] idle_trials` in a row, controller/listeners/idle_guard.py)."""
+    guard = IdleGuard(cfg.collect.idle_trials, commands)
+    with Cell(cfg) as cell:
+        runner = Runner(cell, [*listeners, guard], commands=commands, keep_records=False)
+        restore = stop_on_signals(lambda: commands.put("stop")) if install_signals else None
+        try:
+            totals = runner.run(forever=True)
+        finally:
+            if restore:
+                restore()
+    if guard.failure is not None:
+        raise guard.failure
+    return totals
+
+
+def dataset_counts(writer) -> dict[str, Any]:
+    """What a collection reports: the dataset's path, name, attempts, successes and shards."""
+    return {"out": str(writer.root), "name": writer.info["name"], "attempts": writer.attempts,
+            "successes": writer.successes, "shards": writer.counts.shards}
+
+
+# ---------------------------------------------------------------- progress
+
+
+class CollectProgress:
+    """A rich progress bar on stderr: attempts, successes, attempts/s, ETA (silent when off)."""
+
+    def __init__(self, target: int, have: int, successes: int, enabled: bool = True):
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        self.enabled = enabled
+        self.successes = successes
+        self._progress = Progress(
+            TextColumn("collect"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[ok]} ok"),
+            rate_column(), TextColumn("ETA"), TimeRemainingColumn(),
+            console=Console(stderr=True), disable=not enabled,
+        )
+        self._task = self._progress.add_task("collect", total=target, completed=have, ok=successes, start=have)
+
+    def advance(self, success: bool, n: int = 1) -> None:
+        self.successes += int(success)
+        self._progress.update(self._task, advance=n, ok=self.successes)
+
+    def __enter__(self) -> "CollectProgress":
+        self._progress.start()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self._progress.stop()
+
+
+def rate_column():
+    """A rich column: attempts per second of this session (not counting a task's `start` field, what
+    a resumed dataset already held)."""
+    from rich.progress import ProgressColumn
+    from rich.text import Text
+
+    class RateColumn(ProgressColumn):
+        def render(self, task) -> Text:
+            elapsed = task.elapsed or 0.0
+            done = task.completed - task.fields.get("start", 0)
+            return Text(f"{done / elapsed:.1f} att/s" if elapsed > 0 else "- att/s")
+
+    return RateColumn()
