@@ -25,8 +25,9 @@ from adapters.core.values import Grip, Motion, Observation, Outcome, ToolTarget
 
 from adapters.base import Gripper, World
 from adapters.core.camera import CameraModel, Intrinsics, overhead_pose
-from adapters.core.config import StrictModel
+from adapters.core.config import AdapterConfig, CellContext
 from adapters.core.profiles import PROFILES
+from adapters.gripper_config import GripperConfig, GripperName
 
 FAULT_STATES = ("observe", "approach", "close", "lift", "verify", "place", "reset")
 #: the shipped object sets (as the pybullet world's catalogue names them) and their sizes; the scripted world names their objects `<set>:object<k>`
@@ -38,7 +39,7 @@ class ScriptedFault(Exception):
     """What a scripted `error` entry raises inside an adapter call."""
 
 
-class ScriptedWorldConfig(StrictModel):
+class ScriptedWorldConfig(AdapterConfig):
     type: Literal["scripted"] = "scripted"
     script: list[str] = ["success"]
     """Outcomes, one per cycle, cycled: success, empty, dropped, collision, timeout[:state], error[:state]."""
@@ -84,12 +85,12 @@ def parse_entry(entry: str) -> tuple[Outcome, str | None]:
 class ScriptedWorld(World):
     backend = "scripted"
 
-    def __init__(self, cfg):
-        self.cfg: ScriptedWorldConfig = cfg.world
-        self.num_objects = cfg.task.num_objects
+    def __init__(self, cfg: ScriptedWorldConfig, context: CellContext):
+        self.cfg = cfg
+        self.num_objects = context.num_objects
         side = self.cfg.frame_px
         k = Intrinsics.d435().scaled(side, side)
-        self.camera = CameraModel(k, overhead_pose(cfg.camera.height_m))
+        self.camera = CameraModel(k, overhead_pose(context.camera.height_m))
         self._entries = [parse_entry(e) for e in self.cfg.script]
         self._next = 0
         self._left = 0
@@ -103,7 +104,7 @@ class ScriptedWorld(World):
         self._held_frame = self._empty_frame.copy()
         self._held_frame[side // 4: 3 * side // 4, side // 4: 3 * side // 4] = 40
         self._rgb = np.full((side, side, 3), 255, np.uint8)
-        self._depth = np.full((side, side), cfg.camera.height_m, np.float32)
+        self._depth = np.full((side, side), context.camera.height_m, np.float32)
 
     # --- the script
     @property
@@ -207,13 +208,25 @@ class ScriptedWorld(World):
         return self._holding
 
 
+class ScriptedGripperConfig(GripperConfig):
+    """`[gripper] type = "scripted"`: a scripted gripper that answers as one real configuration."""
+
+    type: str = "scripted"
+    profile: GripperName = "omni4"
+    """Which real finger configuration the scripted gripper answers as."""
+
+    @property
+    def config_id(self) -> str:
+        return self.profile
+
+
 class ScriptedGripper(Gripper):
     """Answers as the profile it is given; holds what the scripted world says it grasped."""
 
-    def __init__(self, cfg, world: ScriptedWorld, name: str):
-        self.profile = PROFILES["omni4" if name == "scripted" else name]
-        if name == "scripted":
-            self.profile = PROFILES[cfg.gripper.profile]
+    def __init__(self, cfg: GripperConfig, world: ScriptedWorld, name: str):
+        # mounted as `rg6` etc. on the scripted world it answers as that profile; as `scripted`, as its own
+        scripted = name == "scripted" and isinstance(cfg, ScriptedGripperConfig)
+        self.profile = PROFILES[cfg.profile if scripted else "omni4" if name == "scripted" else name]
         self.world = world
         self._closed = False
         self._object_width = 0.05

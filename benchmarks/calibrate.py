@@ -34,6 +34,7 @@ OUT = Path(__file__).resolve().parent / "results" / "calibration.json"
 HEURISTIC: dict = {}   # policy overrides for the heuristic rows (--set heuristic.segment=grey)
 RANDOM: dict = {}      # policy overrides for the random rows (--set random.pick_height_m=0.03)
 VERIFY: dict = {}      # [verify] overrides (--set verify.require=camera)
+CYCLE_KEYS = ("pick_height_m",)  # given as heuristic.* / random.*, applied as [cycle] for those rows
 PAPER = {
     ("random", "rg6", "toys"): {"success": 0.389},
     ("random", "rg6", "ycb_l1+ycb_l2"): {"success": 0.272, "collision": 0.262},
@@ -50,14 +51,17 @@ class Trial:
     """One world with one gripper and policy; `attempt()` does one pick as the cycle would."""
 
     def __init__(self, gripper: str, objects: str, policy: str, world_set: dict, seed: int, num: int):
-        self.cfg = sim_config(gripper, objects, policy_type=policy, world=world_set,
-                              policy=dict(HEURISTIC if policy == "heuristic" else RANDOM), verify=dict(VERIFY),
+        overrides = dict(HEURISTIC if policy == "heuristic" else RANDOM)
+        # the pick height is a [cycle] knob, set per kind of row here (the paper's code had one per task)
+        cycle = {k: overrides.pop(k) for k in CYCLE_KEYS if k in overrides}
+        self.cfg = sim_config(gripper, objects, policy_type=policy, world=world_set, policy=overrides,
+                              cycle=cycle, verify=dict(VERIFY),
                               task={"num_objects": num, "place": "back"}, cell={"seed": seed})
-        self.world = PybulletWorld(self.cfg)
+        self.world = PybulletWorld(self.cfg.world, self.cfg.context)
         self.world.open()
-        self.gripper = PybulletGripper(self.cfg, self.world, gripper)
+        self.gripper = PybulletGripper(self.cfg.gripper, self.world, gripper)
         self.world.mount(self.gripper)
-        self.policy = policies.entry(policy).factory_for(None)(self.cfg)
+        self.policy = policies.entry(policy).factory_for(None)(self.cfg.policy, self.cfg.context)
         self.verifier = Verifier(self.cfg.verify)
 
     def attempt(self) -> dict:
@@ -67,7 +71,7 @@ class Trial:
         grasps = self.policy.plan(obs).grasps
         if not grasps:
             return {"outcome": "no_grasp", "success": False, "truth": None}
-        motion = w.approach(tool_target(grasps[0], obs, self.cfg.policy.pick_height_m))
+        motion = w.approach(tool_target(grasps[0], obs, self.cfg.cycle.pick_height_m))
         if motion.collided:
             truth = w.truth()
             w.home()

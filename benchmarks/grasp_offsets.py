@@ -55,9 +55,9 @@ def main() -> None:
     rows = []
     for name in args.grippers:
         cfg = sim_config(name, "ycb_l1+ycb_l2", world=EXACT_ARM, task={"num_objects": 1})
-        world = PybulletWorld(cfg)
+        world = PybulletWorld(cfg.world, cfg.context)
         world.open()
-        gripper = PybulletGripper(cfg, world, name)
+        gripper = PybulletGripper(cfg.gripper, world, name)
         world.mount(gripper)
         specs = {s.name: s for s in world.specs}
         for obj in args.objects:

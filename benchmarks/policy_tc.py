@@ -52,7 +52,7 @@ def stats(times_s: list[float]) -> dict:
 def make_policy(policy: dict, seed: int):
     cfg = build_config({"world": {"type": "scripted"}, "gripper": {"type": "omni4"}, "bus": {"enabled": False},
                         "cell": {"seed": seed}, "policy": policy}, "<benchmark>")
-    p = registry.policies.entry(policy["type"]).factory_for(None)(cfg)
+    p = registry.policies.entry(policy["type"]).factory_for(None)(cfg.policy, cfg.context)
     p.load()
     return p
 

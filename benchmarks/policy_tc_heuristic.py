@@ -55,7 +55,7 @@ def scene(rng: np.random.Generator, objects: int) -> np.ndarray:
 def measure(policy_type: str, frames: list[np.ndarray], seed: int) -> dict:
     cfg = build_config({"world": {"type": "scripted"}, "gripper": {"type": "omni4"}, "bus": {"enabled": False},
                         "cell": {"seed": seed}, "policy": {"type": policy_type}}, "<benchmark>")
-    policy = registry.policies.entry(policy_type).factory_for(None)(cfg)
+    policy = registry.policies.entry(policy_type).factory_for(None)(cfg.policy, cfg.context)
     policy.load()
     camera = CameraModel(Intrinsics.d435())
     obs = [Observation(f, None, camera, BIN, i) for i, f in enumerate(frames)]

@@ -33,11 +33,11 @@ def bench(gripper: str, objects: str, args) -> dict:
                      camera={"width": args.width, "height": args.height},
                      task={"num_objects": args.objects, "place": "back"}, cell={"seed": args.seed},
                      world=args.world, verify=args.verify)
-    world = PybulletWorld(cfg)
+    world = PybulletWorld(cfg.world, cfg.context)
     world.open()
-    grip_dev = PybulletGripper(cfg, world, gripper)
+    grip_dev = PybulletGripper(cfg.gripper, world, gripper)
     world.mount(grip_dev)
-    policy = policies.entry("random").factory_for(None)(cfg)
+    policy = policies.entry("random").factory_for(None)(cfg.policy, cfg.context)
     verifier = Verifier(cfg.verify)
     outcomes: dict[str, int] = {}
     agree = labelled = 0
@@ -48,7 +48,7 @@ def bench(gripper: str, objects: str, args) -> dict:
         obs = world.capture()
         before = world.verify_frame()
         grasp = policy.plan(obs).grasps[0]
-        motion = world.approach(tool_target(grasp, obs, cfg.policy.pick_height_m))
+        motion = world.approach(tool_target(grasp, obs, cfg.cycle.pick_height_m))
         if motion.collided:
             outcome = "collision"
             world.home()

@@ -10,17 +10,42 @@ from __future__ import annotations
 from typing import Any
 
 from adapters.base import Gripper, World
+from adapters.gripper_config import GripperConfig
 from controller import registry
 from controller.config import Config
 from policies.base import Policy
 
 
+def build_world(cfg: Config) -> World:
+    """The world `[world] type` names, from its own section and the cell's context."""
+    return registry.worlds.entry(cfg.world.type).factory_for(None)(cfg.world, cfg.context)
+
+
+def build_gripper(section: GripperConfig, world: World, name: str | None = None) -> Gripper:
+    """The finger configuration `name` (default: the section's type), made for the world's backend."""
+    name = name or section.type
+    return registry.grippers.entry(name).factory_for(world.backend)(section, world, name)
+
+
+def build_policy(cfg: Config) -> Policy:
+    """The policy `[policy] type` names, from its own section and the cell's context."""
+    return registry.policies.entry(cfg.policy.type).factory_for(None)(cfg.policy, cfg.context)
+
+
+def gripper_section(current: GripperConfig, name: str) -> GripperConfig:
+    """The `[gripper]` section after a swap to `name`: the keys the new type shares with the current
+    section kept (the force limit), the rest its defaults (a scripted gripper's `profile` goes)."""
+    model = registry.grippers.config_model(name)
+    kept = {k: v for k, v in current.model_dump().items() if k in model.model_fields and k != "type"}
+    return model.model_validate({**kept, "type": name})
+
+
 class Cell:
     def __init__(self, cfg: Config):
         self.cfg = cfg
-        self.world: World = registry.worlds.entry(cfg.world.type).factory_for(None)(cfg)
-        self.gripper: Gripper = self._make_gripper(cfg.gripper.type)
-        self.policy: Policy = self._make_policy(cfg)
+        self.world: World = build_world(cfg)
+        self.gripper: Gripper = build_gripper(cfg.gripper, self.world)
+        self.policy: Policy = build_policy(cfg)
         self.policy_name = cfg.policy.type
         self._opened = False
 
@@ -48,24 +73,16 @@ class Cell:
     # ------------------------------------------------------------ hot swap
     def swap_gripper(self, name: str) -> None:
         """Mount another finger configuration (a checked name) without restarting the world (call at a safe point)."""
-        new = self._make_gripper(name)
+        section = gripper_section(self.cfg.gripper, name)
+        new = build_gripper(section, self.world)
         new.open()
         self.world.mount(new)
         old, self.gripper = self.gripper, new
         old.close()
-        self.cfg = self.cfg.replace(gripper=self.cfg.gripper.model_copy(update={"type": name}))
+        self.cfg = self.cfg.replace(gripper=section)
 
     def swap_policy(self, cfg: Config) -> None:
         """Plan with the policy `cfg` describes (from controller.commands.check_policy)."""
-        policy = self._make_policy(cfg)
+        policy = build_policy(cfg)
         policy.load()
         self.policy, self.policy_name, self.cfg = policy, cfg.policy.type, self.cfg.replace(policy=cfg.policy)
-
-    # ------------------------------------------------------------ building
-    def _make_gripper(self, name: str) -> Gripper:
-        entry = registry.grippers.entry(name)
-        return entry.factory_for(self.world.backend)(self.cfg, self.world, name)
-
-    @staticmethod
-    def _make_policy(cfg: Config) -> Policy:
-        return registry.policies.entry(cfg.policy.type).factory_for(None)(cfg)

@@ -13,11 +13,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, Field, ValidationError, field_validator
+from pydantic import BaseModel, Field, ValidationError
 
-from adapters.core.config import StrictModel
-from controller import registry
+from adapters.core.config import AdapterConfig, CameraConfig, CellContext, StrictModel
 from adapters.core.errors import ConfigError
+from adapters.gripper_config import GripperConfig
+from controller import registry
+from controller.bus_config import BusConfig
+from controller.cycle_config import CycleConfig
+from controller.jobs.collect_config import CollectConfig
+from controller.verify import VerifyConfig
+from policies.config import PolicyConfig
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
 DEFAULT_CONFIG = CONFIG_DIR / "default.toml"
@@ -29,14 +35,6 @@ class CellConfig(StrictModel):
     """Names the cell on the bus (`graspcell/<id>/...`): letters, digits, `-` and `_`."""
     seed: int = Field(default=0, ge=0)
     """Base seed; trial k of a run uses the scene seed `seed + k`."""
-
-
-class CameraConfig(StrictModel):
-    width: int = Field(default=1280, ge=32, le=4096)
-    """Render / capture width in pixels; intrinsics are the D435's scaled to it."""
-    height: int = Field(default=720, ge=32, le=4096)
-    height_m: float = Field(default=1.0, gt=0.3, le=3.0)
-    """Camera height above the table."""
 
 
 class TaskConfig(StrictModel):
@@ -51,119 +49,10 @@ class TaskConfig(StrictModel):
     """Where a picked object goes: `bin` (the place bin) or `back` into the pick bin (collection)."""
 
 
-class Timeouts(StrictModel):
-    """Bound, in seconds, on the adapter calls made in each state."""
-
-    scene: float = Field(default=120.0, gt=0)
-    """idle: emptying the bin and dropping a new pile."""
-    observe: float = Field(default=10.0, gt=0)
-    plan: float = Field(default=30.0, gt=0)
-    approach: float = Field(default=20.0, gt=0)
-    close: float = Field(default=10.0, gt=0)
-    lift: float = Field(default=20.0, gt=0)
-    verify: float = Field(default=10.0, gt=0)
-    place: float = Field(default=30.0, gt=0)
-    reset: float = Field(default=30.0, gt=0)
-
-
-class CycleConfig(StrictModel):
-    consecutive_failures_limit: int = Field(default=2, ge=1)
-    """End a trial after this many failed attempts in a row (VGN's protocol uses 2)."""
-    consecutive_faults_limit: int = Field(default=3, ge=1)
-    """Stop after this many faults in a row, recovery notwithstanding."""
-    failure_memory_px: float = Field(default=8.0, ge=0)
-    """A grasp within this distance of one that failed in this trial, ..."""
-    failure_memory_angle_deg: float = Field(default=10.0, ge=0, le=90)
-    """... and within this angle of it, is not tried again."""
-    timeouts: Timeouts = Timeouts()
-    pin_cpu: int | Literal["auto"] | None = None
-    """Pin the runner and adapter-worker threads to this CPU (`auto`: the lowest one allowed): their
-    hand-offs (7 per cycle) then cost a switch on one CPU instead of waking an idle one, ~3x more
-    cycles per second here. Off unless set: threads an adapter starts from the worker inherit the pin."""
-
-
-class VerifyConfig(StrictModel):
-    """The success label from what a real cell has: gripper width and a frame difference."""
-
-    require: Literal["both", "width", "camera"] = "camera"
-    """Which evidence labels a success: the camera (the paper's rule, the default: soft fingers close to
-    their minimum width on a squeezed toy they hold), the gripper width, or both."""
-    width_margin_m: float = Field(default=0.003, ge=0)
-    """Width above the gripper's closed-on-nothing width that counts as holding something."""
-    diff_threshold: int = Field(default=10, ge=1, le=255)
-    """Grey-level change that counts, after a 5x5 blur (the paper's code)."""
-    median: int = Field(default=5, ge=1, le=15)
-    min_blob_px: int = Field(default=40, ge=1)
-    """A changed contour must span at least this many pixels in width and height."""
-
-
-class BusConfig(StrictModel):
-    """The cell on Zenoh (contract section 3); `controller/bus.py` turns this into a session config."""
-
-    enabled: bool = True
-    """Publish status and answer commands on Zenoh; off: the cycle runs without a bus."""
-    mode: Literal["peer", "client", "router"] = "peer"
-    """`peer` (default); `client` to report through a router only; `router` to be the hub yourself."""
-    listen: list[str] = ["tcp/127.0.0.1:7447"]
-    """Zenoh endpoints to listen on; loopback only by default. Port 0: any free port."""
-    connect: list[str] = []
-    """Endpoints to connect to: a Zenoh router on another host (`tcp/10.0.0.5:7447`) lets many cells on
-    many machines report to one place (set `mode = "client"` to route everything through it)."""
-    hub_fallback: bool = True
-    """When a TCP listen port is already held (another cell on this host got there first), listen on a
-    free port instead and connect to the holder, which then forwards for watch and send."""
-    require_connect: bool = False
-    """Fail at start when a `connect` endpoint cannot be reached (off: keep retrying in the background)."""
-    connect_timeout_s: float = Field(default=3.0, gt=0, le=60)
-    """How long a required connection may take at start."""
-    scouting: bool = False
-    """Multicast and gossip scouting; off by default so nothing leaves loopback."""
-    match_wait_s: float = Field(default=0.5, ge=0, le=10)
-    """At start, when peers are connected, wait up to this long for a subscriber to the state key so a
-    watcher that started first sees the first transition (late joiners get the cache anyway)."""
-    publish_frames: bool = False
-    """Publish each observed frame on `graspcell/<cell>/camera/rgb` (JPEG, may be dropped under load)."""
-    frame_quality: int = Field(default=80, ge=10, le=100)
-    """JPEG quality of the published frames."""
-
-    @field_validator("listen", "connect")
-    @classmethod
-    def _endpoints(cls, value: list[str]) -> list[str]:
-        from controller.endpoints import check_endpoint
-
-        return [check_endpoint(e) for e in value]
-
-
 class LogConfig(StrictModel):
     level: Literal["debug", "info", "warning", "error"] = "info"
     format: Literal["auto", "console", "json"] = "auto"
     """`auto`: human-readable on a terminal, JSON lines otherwise."""
-
-
-class CollectConfig(StrictModel):
-    """`graspcell collect`: the dataset it writes (see controller/jobs/collect.py)."""
-
-    name: str = ""
-    """Dataset name recorded in info.json; default: the preset's name, else the --out directory's."""
-    attempts: int = Field(default=1000, ge=1)
-    """Attempts the dataset holds when collection ends (`--attempts`); [task] attempts is the budget per scene."""
-    crop_px: int = Field(default=160, ge=8, le=1280)
-    """Side of the stored crop at 1280 px frame width; scaled with the frame's width."""
-    workers: int = Field(default=0, ge=0, le=64)
-    """Cell processes publishing over Zenoh to one recorder; 0: one cell in the collecting process."""
-    shard_rows: int = Field(default=100, ge=1)
-    """Attempts per Parquet shard (each attempt is journalled and fsynced before the next begins)."""
-    shard_age_s: float = Field(default=30.0, gt=0)
-    """... or fewer, once the oldest journalled attempt is this old."""
-    max_restarts: int = Field(default=5, ge=0)
-    """Restarts allowed per worker before the collection gives up."""
-    listen: list[str] = ["tcp/127.0.0.1:0"]
-    """Where the fleet's recorder listens (Zenoh endpoints); port 0: a free one, told to the local workers.
-    For workers on other hosts use a fixed port, e.g. `tcp/0.0.0.0:7450`."""
-    connect: list[str] = []
-    """Endpoints the recorder and the workers also connect to: a Zenoh router, or a remote recorder."""
-    idle_trials: int = Field(default=20, ge=1)
-    """Give up after this many scenes in a row end without an attempt (the cell makes no progress)."""
 
 
 STATIC_SECTIONS: dict[str, type[StrictModel]] = {
@@ -180,9 +69,9 @@ DEFAULT_TYPES = {"world": "scripted", "gripper": "scripted", "policy": "scripted
 @dataclass(frozen=True)
 class Config:
     cell: CellConfig
-    world: Any
-    gripper: Any
-    policy: Any
+    world: AdapterConfig        # the model its `type` registers (e.g. PybulletWorldConfig)
+    gripper: GripperConfig
+    policy: PolicyConfig
     camera: CameraConfig
     task: TaskConfig
     cycle: CycleConfig
@@ -192,6 +81,12 @@ class Config:
     collect: CollectConfig = field(default_factory=CollectConfig)
     source: str = "<defaults>"
     overrides: tuple[str, ...] = field(default=())
+
+    @property
+    def context(self) -> CellContext:
+        """What the world, gripper and policy are built with beside their own section."""
+        return CellContext(seed=self.cell.seed, camera=self.camera, objects=self.task.objects,
+                           num_objects=self.task.num_objects)
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved config, every default filled in: what is saved beside every output."""

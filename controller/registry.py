@@ -29,8 +29,8 @@ def load_symbol(path: str) -> Any:
 class Entry:
     name: str
     config: str                                     # "module:ConfigModel"
-    factory: str = ""                               # "module:callable" taking the resolved Config
-    backends: dict[str, str] = field(default_factory=dict)  # grippers: world backend -> factory
+    factory: str = ""                               # "module:callable": (section, CellContext) -> adapter
+    backends: dict[str, str] = field(default_factory=dict)  # grippers: world backend -> factory (section, world, name)
 
     def factory_for(self, backend: str | None) -> Any:
         if not self.backends:
@@ -91,7 +91,7 @@ worlds.register("pybullet", config="adapters.pybullet.config:PybulletWorldConfig
 
 _GRIPPER_CONFIG = "adapters.gripper_config:GripperConfig"
 _SCRIPTED_GRIPPER = "adapters.scripted:ScriptedGripper"
-grippers.register("scripted", config=_GRIPPER_CONFIG, backends={"scripted": _SCRIPTED_GRIPPER})
+grippers.register("scripted", config="adapters.scripted:ScriptedGripperConfig", backends={"scripted": _SCRIPTED_GRIPPER})
 for _name in FINGER_CONFIGS:
     grippers.register(_name, config=_GRIPPER_CONFIG, backends={"scripted": _SCRIPTED_GRIPPER,
                                                                "pybullet": "adapters.pybullet.grippers:PybulletGripper"})

@@ -169,7 +169,7 @@ class Runner:
         # t_c: the policy's own wall clock (measured where it ran) plus choosing among its grasps;
         # the hand-off to the worker thread is the cycle's overhead, measured by the cycle benchmark
         start = time.perf_counter()
-        choice = self.memory.choose(done[0].grasps, self.cfg.policy.top_k, self._rng)
+        choice = self.memory.choose(done[0].grasps, self.cfg.cycle.top_k, self._rng)
         t_c = done[0].t_c_s + time.perf_counter() - start
         if choice is None:
             self.machine.send("no_grasp", t_c_s=t_c)
@@ -239,7 +239,7 @@ class Runner:
 
     # ------------------------------------------------------------ helpers
     def _target(self, grasp, obs: Observation) -> ToolTarget:
-        return tool_target(grasp, obs, self.cfg.policy.pick_height_m)
+        return tool_target(grasp, obs, self.cfg.cycle.pick_height_m)
 
     def _apply_swaps(self) -> None:
         if self._pending_gripper is None and self._pending_policy is None:

@@ -31,6 +31,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, model_validator
 
+from adapters.core.config import CellContext
 from adapters.core.values import Observation
 from policies.base import Grasp, Policy
 from policies.config import PolicyConfig
@@ -75,8 +76,8 @@ class HeuristicPolicyConfig(PolicyConfig):
 class HeuristicPolicy(Policy):
     name = "heuristic"
 
-    def __init__(self, cfg):
-        self.cfg: HeuristicPolicyConfig = cfg.policy
+    def __init__(self, cfg: HeuristicPolicyConfig, context: CellContext):
+        self.cfg = cfg
 
     def rank(self, observation: Observation) -> list[Grasp]:
         import cv2  # the only policy work that needs OpenCV; keeps `import policies...` light

@@ -21,6 +21,7 @@ from typing import Literal
 
 from pydantic import Field
 
+from adapters.core.config import CellContext
 from adapters.core.values import Observation
 from policies.base import Grasp, Policy, fingers_in_bin
 from policies.config import PolicyConfig
@@ -43,9 +44,9 @@ class RandomPolicyConfig(PolicyConfig):
 class RandomPolicy(Policy):
     name = "random"
 
-    def __init__(self, cfg):
-        self.cfg: RandomPolicyConfig = cfg.policy
-        self.seed: int = cfg.cell.seed if self.cfg.seed is None else self.cfg.seed
+    def __init__(self, cfg: RandomPolicyConfig, context: CellContext):
+        self.cfg = cfg
+        self.seed: int = cfg.seed_or(context.seed)
         self._rng = random.Random(self.seed)
 
     def rank(self, observation: Observation) -> list[Grasp]:

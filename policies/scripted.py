@@ -17,6 +17,7 @@ from typing import Literal
 
 from pydantic import Field
 
+from adapters.core.config import CellContext
 from adapters.core.values import Observation
 from policies.base import Grasp, Policy
 from policies.config import PolicyConfig
@@ -40,10 +41,9 @@ class ScriptedPolicyError(Exception):
 class ScriptedPolicy(Policy):
     name = "scripted"
 
-    def __init__(self, cfg):
-        self.cfg: ScriptedPolicyConfig = cfg.policy
-        seed = cfg.cell.seed if self.cfg.seed is None else self.cfg.seed
-        self._rng = random.Random(seed)
+    def __init__(self, cfg: ScriptedPolicyConfig, context: CellContext):
+        self.cfg = cfg
+        self._rng = random.Random(cfg.seed_or(context.seed))
         self._calls = 0
         self._fixed: list[Grasp] | None = None
 

@@ -14,7 +14,7 @@ from controller.listeners.base import CycleListener
 
 SCRIPTED = {
     "world": {"type": "scripted"},
-    "gripper": {"type": "scripted", "profile": "omni4"},
+    "gripper": {"type": "scripted"},   # answers as omni4 (its default profile)
     "policy": {"type": "scripted"},
     "bus": {"enabled": False},
 }

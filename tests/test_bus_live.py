@@ -115,7 +115,7 @@ MALFORMED = [
     (b'{"command": "policy", "args": {"name": "no_such_policy"}}', "unknown 'no_such_policy'"),
     (b'{"command": "pause", "args": {"now": "yes"}}', "unknown argument(s) now"),
     (b'{"command": "resume"}', "not paused"),
-    (b'{"command": "policy", "args": {"name": "scripted", "model": "/no/such/model.safetensors"}}', "not found"),
+    (b'{"command": "policy", "args": {"name": "fcn", "model": "/no/such/model.safetensors"}}', "not found"),
     (b'{"command": "stop", "pad": "' + b"x" * 20000 + b'"}', "payload too large"),
 ]
 

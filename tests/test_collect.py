@@ -114,7 +114,7 @@ def test_presets_are_the_papers_datasets_and_collect_with_the_scripted_cell(pres
     assert cfg.gripper.type in ({"2Finger": ("rg6", "omni2"), "4Finger": ("omni4",)}[fingers])
     assert (cfg.gripper.type == "rg6") == interaction.startswith("Rigid")
     assert cfg.task.objects == ("toys" if interaction.endswith("Soft") else "ycb_l1+ycb_l2")
-    assert (cfg.policy.type, cfg.policy.top_k > 1) == (("heuristic", True) if preset.endswith("Guided") else ("random", False))
+    assert (cfg.policy.type, cfg.cycle.top_k > 1) == (("heuristic", True) if preset.endswith("Guided") else ("random", False))
     # the same preset drives the scripted cell (its world and policy swapped for scripted ones)
     raw = tomllib.loads((PRESET_DIR / f"{preset}.toml").read_text())
     raw["world"], raw["policy"] = {"type": "scripted"}, {"type": "scripted", "fixed": False}

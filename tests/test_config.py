@@ -116,8 +116,8 @@ def test_gripper_config_id():
 
 
 def test_set_type_drops_the_file_keys_of_the_old_type(tmp_path):
-    p = write(tmp_path, '[policy]\ntype = "scripted"\nfixed = false\ntop_k = 3\n')
+    p = write(tmp_path, '[policy]\ntype = "scripted"\nfixed = false\nseed = 3\n')
     cfg = load_config(p, ["policy.type=random"])
-    assert cfg.policy.type == "random" and cfg.policy.top_k == 3    # common keys are kept
+    assert cfg.policy.type == "random" and cfg.policy.seed == 3    # common keys are kept
     with pytest.raises(ConfigError, match="policy.fixed: unknown key"):
         load_config(p, ["policy.fixed=true", "policy.type=random"])  # a --set key is never dropped

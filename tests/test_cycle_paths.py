@@ -162,6 +162,7 @@ def test_a_bad_gripper_swap_is_refused_and_the_cycle_goes_on():
 
 
 def test_policy_swap_is_queued_until_the_next_observe():
-    trace = Trace(on_enter={"approach": lambda q: q.put("policy", name="scripted", model="other.safetensors")})
+    trace = Trace(on_enter={"approach": lambda q: q.put("policy", name="random")})
     _, runner, _ = run_scripted(trace=trace, task={"num_objects": 2})
-    assert runner.cfg.policy.model == "other.safetensors"
+    assert runner.cfg.policy.type == "random"
+    assert [a["policy"] for a in trace.attempts] == ["scripted", "random"]   # the attempt in flight kept its policy

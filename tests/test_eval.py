@@ -26,9 +26,9 @@ class ProbeWorld(ScriptedWorld):
     """A scripted world whose script depends on the one object it holds: `<set>:object<k>` succeeds
     on the first k-1 attempts of every 4 and fails (empty) on the others; so object1 never succeeds."""
 
-    def __init__(self, cfg):
-        super().__init__(cfg)
-        objects = cfg.task.objects
+    def __init__(self, cfg, context):
+        super().__init__(cfg, context)
+        objects = context.objects
         if ":object" in objects:
             k = int(objects.rpartition("object")[2])
             self._entries = [parse_entry("success" if i < k - 1 else "empty") for i in range(4)]
@@ -59,7 +59,8 @@ def test_levels_follow_the_paper():
 
 
 def test_the_scripted_world_names_the_objects_of_a_set():
-    world = ProbeWorld(probe_config())
+    cfg = probe_config()
+    world = ProbeWorld(cfg.world, cfg.context)
     names = world.set_members("ycb_l1+ycb_l2")
     assert len(names) == 16 and names[0] == "ycb_l1:object1" and names[-1] == "ycb_l2:object8"
     assert world.set_members("toys+ycb_l2:object3") == [f"toys:object{k}" for k in range(1, 26)] + ["ycb_l2:object3"]

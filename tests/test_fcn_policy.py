@@ -35,7 +35,7 @@ def frame():
 
 def make(kind, model, **extra):
     cfg = scripted_config(policy={"type": kind, "model": str(model), "threads": 1, **extra})
-    policy = registry.policies.entry(kind).factory_for(None)(cfg)
+    policy = registry.policies.entry(kind).factory_for(None)(cfg.policy, cfg.context)
     policy.load()
     return policy
 
@@ -98,7 +98,7 @@ def test_choosing_heuristic_or_validating_fcn_never_imports_torch():
         "from controller import registry\n"
         "cfg = build_config({'policy': {'type': 'fcn', 'model': 'x.safetensors'}}, '<t>')\n"
         "cfg = build_config({'policy': {'type': 'heuristic'}}, '<t>')\n"
-        "registry.policies.entry('heuristic').factory_for(None)(cfg)\n"
+        "registry.policies.entry('heuristic').factory_for(None)(cfg.policy, cfg.context)\n"
         "assert 'torch' not in sys.modules, 'torch imported'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)

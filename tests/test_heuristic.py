@@ -35,7 +35,8 @@ def observe(img: np.ndarray, region=None) -> Observation:
 
 
 def policy(**cfg) -> HeuristicPolicy:
-    return HeuristicPolicy(scripted_config(policy={"type": "heuristic", **cfg}))
+    c = scripted_config(policy={"type": "heuristic", **cfg})
+    return HeuristicPolicy(c.policy, c.context)
 
 
 def angle_gap_deg(a: float, b: float) -> float:

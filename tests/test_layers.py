@@ -88,7 +88,6 @@ def test_no_import_runs_upward_or_leaves_its_room():
     assert not wrong, "imports against the layers:\n" + "\n".join(wrong)
 
 
-@pytest.mark.xfail(reason="cli<->cli_collect, jobs.collect<->collect_fleet, runner<->listeners/commands until split", strict=True)
 def test_no_import_runs_in_a_circle():
     graph = {mod: {t for _, t in targets if t in _sources() and t != mod and t not in PACKAGES}
              for mod, targets in _edges().items()}

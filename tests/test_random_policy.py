@@ -21,7 +21,8 @@ def observe(region=REGION) -> Observation:
 
 
 def policy(seed: int = 0, **cfg) -> RandomPolicy:
-    return RandomPolicy(scripted_config(cell={"seed": seed}, policy={"type": "random", **cfg}))
+    c = scripted_config(cell={"seed": seed}, policy={"type": "random", **cfg})
+    return RandomPolicy(c.policy, c.context)
 
 
 def draws(p: RandomPolicy, plans: int, region=REGION) -> list:
@@ -60,7 +61,8 @@ def test_same_seed_same_grasps_other_seed_other_grasps():
 
 def test_policy_seed_wins_over_the_cell_seed():
     assert policy(seed=5).seed == 5
-    p = RandomPolicy(scripted_config(cell={"seed": 5}, policy={"type": "random", "seed": 9}))
+    c = scripted_config(cell={"seed": 5}, policy={"type": "random", "seed": 9})
+    p = RandomPolicy(c.policy, c.context)
     assert p.seed == 9
     assert draws(p, 10) == draws(policy(seed=9), 10)
 

@@ -27,9 +27,9 @@ def cells():
         if (name, exact) not in made:
             errors = EXACT_ARM if exact else {}
             cfg = sim_config(name, "ycb_l1+ycb_l2", world=errors)
-            world = PybulletWorld(cfg)
+            world = PybulletWorld(cfg.world, cfg.context)
             world.open()
-            gripper = PybulletGripper(cfg, world, name)
+            gripper = PybulletGripper(cfg.gripper, world, name)
             world.mount(gripper)
             made[name, exact] = (cfg, world, gripper)
         cfg, world, gripper = made[name, exact]
@@ -132,10 +132,10 @@ def test_empty_close_is_labelled_empty(cells):
 
 def test_hot_swap_keeps_the_world_and_place_removes_the_object():
     cfg = sim_config("rg6", "ycb_l1", world=EXACT_ARM)
-    with PybulletWorld(cfg) as world:
+    with PybulletWorld(cfg.world, cfg.context) as world:
         client = None
         for name in ("rg6", "omni4", "rg6"):
-            gripper = PybulletGripper(cfg, world, name)
+            gripper = PybulletGripper(cfg.gripper, world, name)
             world.mount(gripper)
             client = client or world.client
             assert world.client == client   # the same simulation throughout

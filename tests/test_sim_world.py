@@ -54,10 +54,10 @@ def test_a_users_urdf_directory_loads_and_drops(tmp_path):
     for i, size in enumerate((0.04, 0.05, 0.06)):
         (tmp_path / f"cube{i}.urdf").write_text(URDF.format(name=f"cube{i}", s=size))
     cfg = sim_config("rg6", str(tmp_path), task={"num_objects": 3})
-    world = PybulletWorld(cfg)
+    world = PybulletWorld(cfg.world, cfg.context)
     assert [s.name for s in world.specs] == ["cube0", "cube1", "cube2"]
     with world:
-        world.mount(PybulletGripper(cfg, world, "rg6"))
+        world.mount(PybulletGripper(cfg.gripper, world, "rg6"))
         assert world.new_scene(1) == 3
         assert sorted(world.object_names()) == ["cube0", "cube1", "cube2"]
 

@@ -10,13 +10,13 @@ from typing import Literal
 
 from pydantic import Field
 
-from adapters.core.config import StrictModel
+from adapters.core.config import AdapterConfig
 
 #: [world] overrides under which the arm goes exactly where it is sent (no execution or depth error)
 EXACT_ARM = {"execution_error_m": 0.0, "execution_error_rad": 0.0, "depth_error_m": 0.0}
 
 
-class PybulletWorldConfig(StrictModel):
+class PybulletWorldConfig(AdapterConfig):
     type: Literal["pybullet"] = "pybullet"
     time_step_s: float = Field(default=1 / 240, gt=0, le=0.01)
     """Physics step; the soft finger springs are stable at 1/240 s."""

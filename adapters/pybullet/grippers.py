@@ -16,10 +16,10 @@ import tempfile
 import numpy as np
 import pybullet as p
 
-from adapters.core.values import Grip
-
 from adapters.base import Gripper
 from adapters.core.profiles import PROFILES, check_finger_config
+from adapters.core.values import Grip
+from adapters.gripper_config import GripperConfig
 from adapters.pybullet.gripper_urdf import SEGMENTS, geometry, urdf
 
 CLOSE_SPEED_M_S = 0.12     # per jaw (RG6: about 0.1-0.15 m/s)
@@ -41,11 +41,11 @@ BUCKLING_N = 30.0
 
 
 class PybulletGripper(Gripper):
-    def __init__(self, cfg, world, name: str):
+    def __init__(self, cfg: GripperConfig, world, name: str):
         self.profile = PROFILES[check_finger_config(name, "gripper.type")]
         self.geom = geometry(self.profile)
         self.world = world
-        self.wcfg = cfg.world
+        self.wcfg = world.wcfg  # friction, skin stiffness and time step are the world's
         self.body: int | None = None
         self.client: int | None = None
         self.jaws: list[int] = []

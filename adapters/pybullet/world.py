@@ -5,7 +5,7 @@ tool that carries the mounted gripper, and a seeded pile of objects.
 the bins and the objects in them), the tool (tool.py: the mounted gripper and its motions, the arm's
 execution error) and the cameras (render.py, through the CameraModel the policies use).
 
-    world = PybulletWorld(cfg); world.open(); world.mount(gripper); world.new_scene(seed=3)
+    world = PybulletWorld(cfg.world, cfg.context); world.open(); world.mount(gripper); world.new_scene(seed=3)
 """
 
 from __future__ import annotations
@@ -17,7 +17,9 @@ import pybullet as p
 
 from adapters.base import Gripper, World
 from adapters.core.camera import CameraModel, Intrinsics, overhead_pose
+from adapters.core.config import CellContext
 from adapters.core.values import Motion, Observation, ToolTarget
+from adapters.pybullet.config import PybulletWorldConfig
 from adapters.pybullet.objects import ObjectSpec, resolve_set, set_members
 from adapters.pybullet.render import Renderer
 from adapters.pybullet.scene import Scene
@@ -30,13 +32,12 @@ WALL_CLEARANCE_SIGMAS = 1.5       # ... or this many standard deviations of the 
 class PybulletWorld(World):
     backend = "pybullet"
 
-    def __init__(self, cfg):
-        self.cfg = cfg
-        self.wcfg = cfg.world
-        self.specs: list[ObjectSpec] = resolve_set(cfg.task.objects)  # a bad path fails here, before pybullet
-        self.num_objects = cfg.task.num_objects
-        k = Intrinsics.d435().scaled(cfg.camera.width, cfg.camera.height)
-        self.camera = CameraModel(k, overhead_pose(cfg.camera.height_m))
+    def __init__(self, cfg: PybulletWorldConfig, context: CellContext):
+        self.wcfg = cfg
+        self.specs: list[ObjectSpec] = resolve_set(context.objects)  # a bad path fails here, before pybullet
+        self.num_objects = context.num_objects
+        cam = context.camera
+        self.camera = CameraModel(Intrinsics.d435().scaled(cam.width, cam.height), overhead_pose(cam.height_m))
         self.client: int | None = None
         self.scene = Scene(self.wcfg, self.step)
         self.tool = Tool(self.wcfg, self.scene)

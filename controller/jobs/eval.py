@@ -151,7 +151,7 @@ def single_objects(cfg: Config) -> list[str]:
     """The one-object specs of `cfg.task.objects`, as the configured world names them."""
     from controller import registry
 
-    world = registry.worlds.entry(cfg.world.type).factory_for(None)(cfg)  # no I/O: nothing to close
+    world = registry.worlds.entry(cfg.world.type).factory_for(None)(cfg.world, cfg.context)  # no I/O: nothing to close
     try:
         names = world.set_members(cfg.task.objects)
     except NotImplementedError:

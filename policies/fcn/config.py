@@ -9,28 +9,31 @@ from pydantic import Field
 from policies.config import PolicyConfig
 
 
-class FcnPolicyConfig(PolicyConfig):
-    type: Literal["fcn"] = "fcn"
+class LearnedPolicyConfig(PolicyConfig):
+    """What both learned policies share: the model file, torch's threads, how many grasps they rank,
+    and where."""
+
+    model: str = ""
+    """Path of a trained model (safetensors with its JSON sidecar); a relative path is looked up in
+    the current directory, then in graspcell's own tree (the shipped models/)."""
     threads: int | None = Field(default=None, ge=1, le=256)
     """torch threads for inference; default: the machine's cores."""
     max_grasps: int = Field(default=200, ge=1, le=100_000)
     """How many of the best-scored grasps to hand the runner (failure memory skips among them)."""
     region: Literal["bin", "frame"] = "bin"
-    """Dense pass over the bin region (widened by half a crop) or over the whole frame."""
+    """`fcn`: dense pass over the bin region (widened by half a crop) or over the whole frame;
+    `sampling_cnn`: where centres are drawn."""
     inside_bin: bool = True
     """Drop grasps whose open fingers would land outside the bin region (on its walls), when the
     world reports the fingers' span (`Observation.open_span_px`)."""
 
 
-class SamplingPolicyConfig(PolicyConfig):
+class FcnPolicyConfig(LearnedPolicyConfig):
+    type: Literal["fcn"] = "fcn"
+
+
+class SamplingPolicyConfig(LearnedPolicyConfig):
     type: Literal["sampling_cnn"] = "sampling_cnn"
-    threads: int | None = Field(default=None, ge=1, le=256)
-    """torch threads for inference; default: the machine's cores."""
-    max_grasps: int = Field(default=200, ge=1, le=100_000)
-    region: Literal["bin", "frame"] = "bin"
-    """Where centres are drawn: the bin region or the whole frame."""
-    inside_bin: bool = True
-    """Drop grasps whose open fingers would land outside the bin region (as `fcn`)."""
     samples: int = Field(default=0, ge=0, le=100_000)
     """Candidate centres per frame; 0: the fcn's number of output cells over the same region."""
     batch: int = Field(default=64, ge=1, le=4096)

@@ -19,11 +19,12 @@ import cv2
 import numpy as np
 import torch
 
+from adapters.core.config import CellContext
 from adapters.core.values import Observation
 from adapters.core.errors import ModelFileError
 from policies.angles import N_BINS, bins_to_angles
 from policies.base import Grasp, Policy, open_fingers_inside
-from policies.fcn.config import FcnPolicyConfig  # noqa: F401  (re-exported)
+from policies.fcn.config import FcnPolicyConfig
 from policies.config import model_path
 from policies.fcn.checkpoint import load_model
 from policies.fcn.network import GraspFCN
@@ -49,8 +50,8 @@ def padded_region(obs: Observation, use_bin: bool, margin: int) -> tuple[np.ndar
 class FcnPolicy(Policy):
     name = "fcn"
 
-    def __init__(self, cfg):
-        self.cfg = cfg.policy
+    def __init__(self, cfg: FcnPolicyConfig, context: CellContext):
+        self.cfg = cfg
         self.net: GraspFCN | None = None
         self.sidecar: dict = {}
 

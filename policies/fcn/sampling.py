@@ -21,10 +21,11 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from adapters.core.config import CellContext
 from adapters.core.values import Observation
 from policies.angles import N_BINS
 from policies.base import Grasp
-from policies.fcn.config import SamplingPolicyConfig  # noqa: F401  (re-exported)
+from policies.fcn.config import SamplingPolicyConfig
 from policies.fcn.policy import FcnPolicy, padded_region, ranked
 
 
@@ -51,10 +52,9 @@ def head_as_linear(head: torch.nn.Sequential) -> list[tuple | None]:
 class SamplingPolicy(FcnPolicy):
     name = "sampling_cnn"
 
-    def __init__(self, cfg):
-        super().__init__(cfg)
-        seed = cfg.cell.seed if self.cfg.seed is None else self.cfg.seed
-        self._rng = np.random.default_rng(seed)
+    def __init__(self, cfg: SamplingPolicyConfig, context: CellContext):
+        super().__init__(cfg, context)
+        self._rng = np.random.default_rng(cfg.seed_or(context.seed))
 
     def load(self) -> None:
         super().load()

@@ -1,0 +1,46 @@
+"""The `[bus]` section. Zenoh-free, so validating a config never imports zenoh: `controller/bus.py`
+turns it into a session config."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, field_validator
+
+from adapters.core.config import StrictModel
+from controller.endpoints import check_endpoint
+
+
+class BusConfig(StrictModel):
+    """The cell on Zenoh; `controller/bus.py` turns this into a session config (docs/bus.md)."""
+
+    enabled: bool = True
+    """Publish status and answer commands on Zenoh; off: the cycle runs without a bus."""
+    mode: Literal["peer", "client", "router"] = "peer"
+    """`peer` (default); `client` to report through a router only; `router` to be the hub yourself."""
+    listen: list[str] = ["tcp/127.0.0.1:7447"]
+    """Zenoh endpoints to listen on; loopback only by default. Port 0: any free port."""
+    connect: list[str] = []
+    """Endpoints to connect to: a Zenoh router on another host (`tcp/10.0.0.5:7447`) lets many cells on
+    many machines report to one place (set `mode = "client"` to route everything through it)."""
+    hub_fallback: bool = True
+    """When a TCP listen port is already held (another cell on this host got there first), listen on a
+    free port instead and connect to the holder, which then forwards for watch and send."""
+    require_connect: bool = False
+    """Fail at start when a `connect` endpoint cannot be reached (off: keep retrying in the background)."""
+    connect_timeout_s: float = Field(default=3.0, gt=0, le=60)
+    """How long a required connection may take at start."""
+    scouting: bool = False
+    """Multicast and gossip scouting; off by default so nothing leaves loopback."""
+    match_wait_s: float = Field(default=0.5, ge=0, le=10)
+    """At start, when peers are connected, wait up to this long for a subscriber to the state key so a
+    watcher that started first sees the first transition (late joiners get the cache anyway)."""
+    publish_frames: bool = False
+    """Publish each observed frame on `graspcell/<cell>/camera/rgb` (JPEG, may be dropped under load)."""
+    frame_quality: int = Field(default=80, ge=10, le=100)
+    """JPEG quality of the published frames."""
+
+    @field_validator("listen", "connect")
+    @classmethod
+    def _endpoints(cls, value: list[str]) -> list[str]:
+        return [check_endpoint(e) for e in value]

@@ -1,0 +1,48 @@
+"""The `[cycle]` section: how the runner drives the pick cycle (limits, failure memory, time bounds,
+exploration, the pick height) and where its threads run."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from adapters.core.config import StrictModel
+
+
+class Timeouts(StrictModel):
+    """Bound, in seconds, on the adapter calls made in each state."""
+
+    scene: float = Field(default=120.0, gt=0)
+    """idle: emptying the bin and dropping a new pile."""
+    observe: float = Field(default=10.0, gt=0)
+    plan: float = Field(default=30.0, gt=0)
+    approach: float = Field(default=20.0, gt=0)
+    close: float = Field(default=10.0, gt=0)
+    lift: float = Field(default=20.0, gt=0)
+    verify: float = Field(default=10.0, gt=0)
+    place: float = Field(default=30.0, gt=0)
+    reset: float = Field(default=30.0, gt=0)
+
+
+class CycleConfig(StrictModel):
+    consecutive_failures_limit: int = Field(default=2, ge=1)
+    """End a trial after this many failed attempts in a row (VGN's protocol uses 2)."""
+    consecutive_faults_limit: int = Field(default=3, ge=1)
+    """Stop after this many faults in a row, recovery notwithstanding."""
+    failure_memory_px: float = Field(default=8.0, ge=0)
+    """A grasp within this distance of one that failed in this trial, ..."""
+    failure_memory_angle_deg: float = Field(default=10.0, ge=0, le=90)
+    """... and within this angle of it, is not tried again."""
+    timeouts: Timeouts = Timeouts()
+    top_k: int = Field(default=1, ge=1, le=1000)
+    """Explore: choose uniformly among the policy's k best untried grasps instead of always the best."""
+    pick_height_m: float | None = Field(default=None, ge=0, le=0.5)
+    """Send the fingertips to this height above the bin floor at every grasp, whatever the camera
+    sees there, as the paper's code did (DeepClaw picks at a constant z per task: 4 cm in its
+    robot frame for random collection, 2.5 cm for the heuristic). Default: below the top seen at the
+    grasp point by the world's insertion depth."""
+    pin_cpu: int | Literal["auto"] | None = None
+    """Pin the runner and adapter-worker threads to this CPU (`auto`: the lowest one allowed): their
+    hand-offs (7 per cycle) then cost a switch on one CPU instead of waking an idle one, ~3x more
+    cycles per second here. Off unless set: threads an adapter starts from the worker inherit the pin."""
