@@ -1,5 +1,6 @@
-"""Everything that watches the cycle: results, logs, the bus, the dataset. None of them changes state."""
+"""Everything that watches the cycle: results, logs, the bus, the dataset. None of them changes state:
+each hook gets a read-only `CycleView`; a listener that must end the run puts `stop` on the command queue."""
 
-from controller.listeners.base import CycleListener
+from controller.listeners.base import CycleListener, CycleView
 
-__all__ = ["CycleListener"]
+__all__ = ["CycleListener", "CycleView"]
