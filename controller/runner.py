@@ -42,12 +42,7 @@ log = structlog.get_logger("graspcell.runner")
 class Runner:
     def __init__(self, cell: Cell, listeners: list[CycleListener] | None = None, *,
                  commands: CommandQueue | None = None, scoreboard: Scoreboard | None = None,
-                 keep_records: bool = True, **legacy: Any):
-        if isinstance(cell, Config):
-            # the old form Runner(cfg, cell): kept only until tests/test_sim_world.py calls Runner(cell)
-            cell, listeners = _legacy_form(cell, listeners, legacy)
-        elif legacy:
-            raise TypeError(f"Runner: unexpected arguments {', '.join(legacy)}")
+                 keep_records: bool = True):
         cfg = cell.cfg
         self.cell = cell
         self.commands = commands or CommandQueue()
@@ -79,11 +74,6 @@ class Runner:
     def cfg(self) -> Config:
         """The live config: the cell's, which follows the hot swaps."""
         return self.cell.cfg
-
-    @property
-    def records(self) -> list[dict[str, Any]]:
-        """The scoreboard's records (kept only until tests/test_sim_world.py reads runner.scoreboard)."""
-        return self.scoreboard.records
 
     # ------------------------------------------------------------ the run
     def run(self, trials: int = 1, forever: bool = False) -> dict[str, Any]:
@@ -326,10 +316,3 @@ class Runner:
     def _emit(self, hook: str, *args: Any) -> None:
         for listener in self.listeners:
             getattr(listener, hook)(*args)
-
-
-def _legacy_form(cfg: Config, cell: Any, extra: dict[str, Any]) -> tuple[Cell, None]:
-    if not isinstance(cell, Cell) or cell.cfg is not cfg or extra:
-        raise TypeError("Runner(cell, listeners, commands=..., scoreboard=...): the cell owns the config; "
-                        "the old form Runner(cfg, cell) takes nothing else, and cfg must be cell.cfg")
-    return cell, None

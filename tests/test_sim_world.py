@@ -74,9 +74,9 @@ def test_the_same_seed_reproduces_a_trial_exactly():
                          task={"num_objects": 4, "attempts": 4},
                          policy={"fixed": False}, cycle={"consecutive_failures_limit": 10})
         with Cell(cfg) as cell:
-            runner = Runner(cfg, cell)
+            runner = Runner(cell)
             runner.run(trials=1)
-            return [(r["outcome"], r["grasp"], r["t_e_s"], r["truth"]) for r in runner.records], cell.world.poses()
+            return [(r["outcome"], r["grasp"], r["t_e_s"], r["truth"]) for r in runner.scoreboard.records], cell.world.poses()
 
     first, second = trial(), trial()
     assert len(first[0]) == 4
