@@ -6,7 +6,7 @@
         bus.token(keys.alive("cell0"))
         state.put(messages.encode(msg), schema=messages.STATE)
 
-Facts measured here (docs/../shared notes): zenoh's defaults listen on every interface and scout by
+Facts measured on this project's machines: zenoh's defaults listen on every interface and scout by
 multicast, so the config pins both; a callback subscriber or queryable still declared at interpreter
 exit hangs the process, so `close()` undeclares everything and closes the session, and every user
 closes in `finally` (the context manager does).
@@ -37,7 +37,7 @@ ROOT = "graspcell"
 
 
 class keys:
-    """The key space `graspcell/<cell>/...` (contract section 3)."""
+    """The key space `graspcell/<cell>/...` (docs/bus.md)."""
 
     @staticmethod
     def state(cell: str) -> str:
@@ -155,7 +155,7 @@ def client_plan(connect: list[str], mode: str = "client", timeout_s: float = 3.0
 
 @functools.lru_cache(maxsize=None)
 def json_encoding(schema: str) -> zenoh.Encoding:
-    """`application/json;<schema>`: the contract's "JSON with the same schema id" (built once each)."""
+    """`application/json;<schema>`: JSON tagged with the payload's schema id (built once each)."""
     return zenoh.Encoding.APPLICATION_JSON.with_schema(schema)
 
 

@@ -1,4 +1,4 @@
-"""The bus payloads of contract section 3: UTF-8 JSON objects whose `schema` names kind and major version.
+"""The bus payloads (docs/bus.md#payloads): UTF-8 JSON objects whose `schema` names kind and major version.
 
     seq = Sequencer()
     msg = state_message("cell0", seq.next(STATE_KEY), state="plan", prev="observe", event="observed", ...)
@@ -100,7 +100,7 @@ def decode(payload: bytes | str) -> dict[str, Any]:
 
 
 def missing_fields(message: Mapping[str, Any]) -> list[str]:
-    """Required fields of the message's schema that it lacks (what a contract-only reader checks)."""
+    """Required fields of the message's schema that it lacks (what a reader that knows only docs/bus.md checks)."""
     need = ENVELOPE + REQUIRED.get(message.get("schema"), ())
     missing = [f for f in need if f not in message]
     if message.get("schema") == ATTEMPT and isinstance(message.get("grasp"), dict):

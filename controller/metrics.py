@@ -1,4 +1,4 @@
-"""The figures of contract section 4: success rate with its Wilson interval, t_c, t_e, MPPH, declutter rate."""
+"""The figures (defined in docs/eval.md#metrics): success rate with its Wilson interval, t_c, t_e, MPPH, declutter rate."""
 
 from __future__ import annotations
 

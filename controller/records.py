@@ -1,4 +1,4 @@
-"""The records the cycle produces: the chosen grasp, one attempt, a trial summary (contract section 3)."""
+"""The records the cycle produces: the chosen grasp, one attempt, a trial summary (their bus payloads: docs/bus.md)."""
 
 from __future__ import annotations
 

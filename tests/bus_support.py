@@ -1,7 +1,7 @@
 """Helpers for the bus tests: free loopback ports, plain-zenoh sessions and collectors, a cell in a thread.
 
 The subscriber side (`plain_session`, `Collector`) uses only `zenoh` and `json`, written against the
-contract (section 3), so it checks what any outside program would see.
+payloads in docs/bus.md, so it checks what any outside program would see.
 """
 
 from __future__ import annotations
