@@ -23,7 +23,7 @@ from typing import Any, Callable
 
 import structlog
 
-from controller.cell import Cell
+from controller.cell import Cell, build_world
 from controller.config import Config, build_config
 from adapters.core.errors import BadInput, ConfigError
 from controller.jobs.eval_report import (clutter_table, group_runs, level_of, plot_rates, scheduled_block,
@@ -149,9 +149,7 @@ def run_cell(cfg: Config, listeners: list[CycleListener] | None = None) -> Score
 
 def single_objects(cfg: Config) -> list[str]:
     """The one-object specs of `cfg.task.objects`, as the configured world names them."""
-    from controller import registry
-
-    world = registry.worlds.entry(cfg.world.type).factory_for(None)(cfg.world, cfg.context)  # no I/O: nothing to close
+    world = build_world(cfg)  # no I/O: nothing to close
     try:
         names = world.set_members(cfg.task.objects)
     except NotImplementedError:
