@@ -14,7 +14,7 @@ import numpy as np
 
 from adapters.core.camera import CameraModel
 from adapters.core.profiles import GripperProfile
-from adapters.core.values import Grip, Motion, Observation, ToolTarget
+from adapters.core.values import Grip, Motion, ObjectTruth, Observation, ToolTarget
 
 
 class Gripper(ABC):
@@ -110,6 +110,13 @@ class World(ABC):
     def truth(self) -> dict[str, Any] | None:
         """Simulator ground truth of the last attempt; None on a real cell."""
         return None
+
+    #: whether `scene_truth` answers (simulators); a policy that needs it is refused elsewhere
+    gives_scene_truth: bool = False
+
+    def scene_truth(self) -> tuple[ObjectTruth, ...]:
+        """Ground truth of every object in the pick bin as the camera sees it now (simulators only)."""
+        raise NotImplementedError(f"{type(self).__name__} has no ground truth of its scene")
 
     def set_members(self, objects: str) -> list[str]:
         """The objects of the set spec `objects` (`ycb_l1+ycb_l2`), each as the spec of that one

@@ -11,6 +11,7 @@ from typing import Any
 
 from adapters.base import Gripper, World
 from adapters.gripper_config import GripperConfig
+from adapters.core.errors import ConfigError
 from controller import registry
 from controller.config import Config
 from policies.base import Policy
@@ -40,12 +41,20 @@ def gripper_section(current: GripperConfig, name: str) -> GripperConfig:
     return model.model_validate({**kept, "type": name})
 
 
+def check_fits(policy: Policy, world: World, policy_type: str, world_type: str) -> None:
+    """ConfigError when the policy needs what the world cannot give (ground truth on a real cell)."""
+    if policy.needs_scene_truth and not world.gives_scene_truth:
+        raise ConfigError(f"policy.type: '{policy_type}' reads the simulator's ground truth (an upper bound, "
+                          f"not a policy for a real cell); world '{world_type}' has none: use world.type = pybullet")
+
+
 class Cell:
     def __init__(self, cfg: Config):
         self.cfg = cfg
         self.world: World = build_world(cfg)
         self.gripper: Gripper = build_gripper(cfg.gripper, self.world)
         self.policy: Policy = build_policy(cfg)
+        check_fits(self.policy, self.world, cfg.policy.type, cfg.world.type)
         self.policy_name = cfg.policy.type
         self._opened = False
 
@@ -84,5 +93,6 @@ class Cell:
     def swap_policy(self, cfg: Config) -> None:
         """Plan with the policy `cfg` describes (from controller.commands.check_policy)."""
         policy = build_policy(cfg)
+        check_fits(policy, self.world, cfg.policy.type, self.cfg.world.type)
         policy.load()
         self.policy, self.policy_name, self.cfg = policy, cfg.policy.type, self.cfg.replace(policy=cfg.policy)

@@ -102,3 +102,4 @@ policies.register("random", config="policies.random:RandomPolicyConfig", factory
 # The learned policies: their config models are torch-free; torch is imported when one is built.
 policies.register("fcn", config="policies.fcn.config:FcnPolicyConfig", factory="policies.fcn.policy:FcnPolicy")
 policies.register("sampling_cnn", config="policies.fcn.config:SamplingPolicyConfig", factory="policies.fcn.sampling:SamplingPolicy")
+policies.register("truth", config="policies.truth:TruthPolicyConfig", factory="policies.truth:TruthPolicy")  # simulator only: an upper bound

@@ -14,6 +14,7 @@ where threads outside (the bus's command desk) read it.
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 import random
 import time
 from itertools import count
@@ -22,7 +23,7 @@ from typing import Any
 import structlog
 from statemachine.exceptions import TransitionNotAllowed
 
-from adapters.core.errors import AdapterError, AdapterTimeout, ConfigError
+from adapters.core.errors import AdapterError, AdapterTimeout, BadInput, ConfigError
 from adapters.core.values import Observation, ToolTarget
 from controller.bounded import BoundedCaller, pin_current_thread
 from controller.cell import Cell
@@ -145,10 +146,15 @@ class Runner:
     def _do_observe(self) -> None:
         self._apply_swaps()
         world = self.cell.world
-        done = self._work("observe", (world.capture,), (world.verify_frame,), (world.objects_left,))
+        calls = [(world.capture,), (world.verify_frame,), (world.objects_left,)]
+        if self.cell.policy.needs_scene_truth:
+            calls.append((world.scene_truth,))
+        done = self._work("observe", *calls)
         if done is None:
             return
-        self._observation, self._baseline, self.objects_left = done
+        self._observation, self._baseline, self.objects_left = done[:3]
+        if len(done) > 3:
+            self._observation = replace(self._observation, scene=done[3])
         self.machine.send("observed", objects_left=self.objects_left, observation=self._observation)
 
     def _do_plan(self) -> None:
@@ -247,7 +253,7 @@ class Runner:
             try:
                 self.caller.call(timeouts.plan, self.cell.swap_policy, cfg)
                 log.info("policy swapped", policy=cfg.policy.type)
-            except AdapterError as exc:
+            except (AdapterError, BadInput) as exc:   # a bad model file or a policy the world cannot serve
                 log.error("policy swap failed", policy=cfg.policy.type, error=str(exc))
         self._publish()
 

@@ -66,6 +66,9 @@ class Policy(ABC):
     """Ranks grasps for an observation. Construct without I/O; `load()` reads models."""
 
     name: str = ""
+    #: an upper bound that reads the simulator's ground truth (Observation.scene): the runner asks
+    #: the world for it, and a world that has none (a real cell) refuses the policy
+    needs_scene_truth: bool = False
 
     def load(self) -> None:
         pass

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from adapters.core.camera import CameraModel
+from adapters.core.profiles import GripperProfile
 
 
 class Outcome(str, enum.Enum):
@@ -29,6 +30,22 @@ class Outcome(str, enum.Enum):
         return self is Outcome.SUCCESS
 
 
+@dataclass(frozen=True)
+class ObjectTruth:
+    """Simulator ground truth of one object in the pick bin, as the overhead camera would see it
+    with perfect segmentation: what an upper-bound policy may know and a real cell never does."""
+
+    name: str
+    u: float                 # centre of its visible footprint, pixels
+    v: float
+    angle: float             # image angle of the footprint's short side (the direction to close in), [0, pi)
+    short_m: float           # the visible footprint's extents on the table, metres
+    long_m: float
+    top_z_m: float           # its highest point above the table
+    visible: float           # share of its top-down footprint the camera sees (others lie on the rest), 0-1
+    pixels: int              # visible pixels
+
+
 @dataclass
 class Observation:
     """One camera frame with what is needed to turn its pixels into table coordinates."""
@@ -40,6 +57,9 @@ class Observation:
     frame_id: int = 0
     open_span_px: float | None = None  # outer extent of the mounted gripper's open fingers along the
                                        # closing direction, in pixels at the bin floor; None: unknown
+    gripper: GripperProfile | None = None          # the finger configuration mounted when it was taken
+    scene: tuple[ObjectTruth, ...] | None = None  # simulator ground truth, only when a policy asks
+                                                  # for it (Policy.needs_scene_truth); None otherwise
 
     @property
     def height(self) -> int:

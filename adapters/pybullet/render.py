@@ -40,17 +40,31 @@ class Renderer:
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3]
         return rgb, np.asarray(depth, dtype=np.float32).reshape(h, w)
 
-    def overhead(self, camera: CameraModel) -> tuple[np.ndarray, np.ndarray]:
+    @staticmethod
+    def _overhead_matrices(camera: CameraModel):
         k = camera.intrinsics
         pose = camera.pose
         eye = pose[:3, 3]
         view = p.computeViewMatrix(eye.tolist(), (eye + pose[:3, 2]).tolist(), (-pose[:3, 1]).tolist())
         vfov = math.degrees(2 * math.atan(k.height / 2 / k.fy))
         aspect = (k.width * k.fy) / (k.height * k.fx)
-        proj = p.computeProjectionMatrixFOV(vfov, aspect, NEAR_M, FAR_M)
-        rgb, buf = self._render(k.width, k.height, view, proj)
+        return view, p.computeProjectionMatrixFOV(vfov, aspect, NEAR_M, FAR_M)
+
+    def overhead(self, camera: CameraModel) -> tuple[np.ndarray, np.ndarray]:
+        k = camera.intrinsics
+        rgb, buf = self._render(k.width, k.height, *self._overhead_matrices(camera))
         depth = FAR_M * NEAR_M / (FAR_M - (FAR_M - NEAR_M) * buf)
         return rgb, depth.astype(np.float32)
+
+    def segmentation(self, camera: CameraModel) -> np.ndarray:
+        """Body id per pixel of the overhead frame (-1: nothing), for ground truth only: rendered
+        separately so the ordinary frame keeps skipping the mask."""
+        k = camera.intrinsics
+        view, proj = self._overhead_matrices(camera)
+        _, _, _, _, seg = p.getCameraImage(k.width, k.height, view, proj, renderer=self.renderer, shadow=0,
+                                           physicsClientId=self.client)
+        seg = np.asarray(seg, dtype=np.int32).reshape(k.height, k.width)
+        return np.where(seg < 0, -1, seg & ((1 << 24) - 1))   # drop the link index pybullet packs above bit 24
 
     def upward(self, tip, yaw: float, px: int, view_m: float, below_m: float, scan_px: int = 48) -> np.ndarray:
         """Grey frame of what hangs below the fingertips, seen from under the home pose: an

@@ -18,11 +18,12 @@ import pybullet as p
 from adapters.base import Gripper, World
 from adapters.core.camera import CameraModel, Intrinsics, overhead_pose
 from adapters.core.config import CellContext
-from adapters.core.values import Motion, Observation, ToolTarget
+from adapters.core.values import Motion, ObjectTruth, Observation, ToolTarget
 from adapters.pybullet.config import PybulletWorldConfig
 from adapters.pybullet.objects import ObjectSpec, resolve_set, set_members
 from adapters.pybullet.render import Renderer
 from adapters.pybullet.scene import Scene
+from adapters.pybullet.scene_truth import scene_truth
 from adapters.pybullet.tool import Tool
 
 WALL_CLEARANCE_M = 0.015          # least kept between an open finger and a bin wall
@@ -97,7 +98,8 @@ class PybulletWorld(World):
     def capture(self) -> Observation:
         rgb, depth = self.renderer.overhead(self.camera)
         self._frame += 1
-        return Observation(rgb, depth, self.camera, self.bin_region(), self._frame, self._open_span_px())
+        return Observation(rgb, depth, self.camera, self.bin_region(), self._frame, self._open_span_px(),
+                           gripper=self.gripper.profile if self.gripper is not None else None)
 
     def _open_span_px(self) -> float | None:
         """The open fingers' outer extent along the closing direction, in pixels at the bin floor."""
@@ -146,6 +148,11 @@ class PybulletWorld(World):
 
     def set_members(self, objects: str) -> list[str]:
         return set_members(objects)
+
+    gives_scene_truth = True
+
+    def scene_truth(self) -> tuple[ObjectTruth, ...]:
+        return scene_truth(self.scene.objects, self.renderer.segmentation(self.camera), self.camera, self.client)
 
     # ------------------------------------------------------------ for tests and tools
     def object_names(self) -> list[str]:
