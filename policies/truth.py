@@ -27,6 +27,7 @@ from adapters.core.values import ObjectTruth, Observation
 from policies.base import Grasp, Policy, fingers_in_bin
 from policies.config import PolicyConfig
 
+DEFAULT_STROKE_M = 0.15   # when the observation does not say which fingers are mounted
 ZONE_SAMPLES = (5, 7)   # depth samples along x across each finger's landing zone
 
 
@@ -40,7 +41,11 @@ class TruthPolicyConfig(PolicyConfig):
     finger_thickness_m: float = Field(default=0.02, gt=0, le=0.1)
     """Thickness of a finger along the closing direction (its landing zone's depth)."""
     both_sides: bool = True
-    """Also offer the long side when it fits (ranked below the short one)."""
+    """Also offer the long side (ranked below the short one)."""
+    only_fitting: bool = True
+    """Offer only grasps whose side fits between the open fingers: what cannot be grasped is not
+    tried (a flat cracker box is wider than the soft fingers' 150 mm), so the trial ends `no_grasp`
+    when nothing else is left instead of spending its attempts there."""
 
 
 class TruthPolicy(Policy):
@@ -59,12 +64,15 @@ class TruthPolicy(Policy):
             sides = [(obj.angle, obj.short_m, 0.0)]
             if self.cfg.both_sides:
                 sides.append((obj.angle + math.pi / 2, obj.long_m, -0.5))
+            stroke = observation.gripper.stroke_m if observation.gripper is not None else DEFAULT_STROKE_M
             for angle, width_m, penalty in sides:
+                if self.cfg.only_fitting and width_m + 2 * self.cfg.margin_m > stroke:
+                    continue
                 grasps.append(Grasp(obj.u, obj.v, angle, self._score(observation, obj, angle, width_m) + penalty))
         return sorted(grasps, key=lambda g: -g.score)
 
     def _score(self, obs: Observation, obj: ObjectTruth, angle: float, width_m: float) -> float:
-        stroke = obs.gripper.stroke_m if obs.gripper is not None else 0.15
+        stroke = obs.gripper.stroke_m if obs.gripper is not None else DEFAULT_STROKE_M
         fits = width_m + 2 * self.cfg.margin_m <= stroke
         inside = fingers_in_bin(Grasp(obj.u, obj.v, angle), obs)
         clear = self._zones_clear(obs, obj, angle, stroke)

@@ -30,8 +30,8 @@ def observe(*objects: ObjectTruth, depth=None, region=(0, 0, W, H), gripper="omn
     return Observation(rgb, depth, CAM, region, open_span_px=None, gripper=PROFILES[gripper], scene=tuple(objects))
 
 
-def policy():
-    return build_policy(scripted_config(policy={"type": "truth"}))
+def policy(**section):
+    return build_policy(scripted_config(policy={"type": "truth", **section}))
 
 
 def test_a_world_without_ground_truth_refuses_it():
@@ -53,13 +53,18 @@ def test_an_observation_without_the_scene_is_an_adapter_error():
         policy().rank(obs)
 
 
-def test_it_closes_across_the_short_side_and_prefers_what_fits():
+def test_it_closes_across_the_short_side_and_offers_only_what_fits():
     wide = truth("cracker", u=100, short=0.16, long_=0.21, top=0.07)   # wider than the 150 mm stroke
     ball = truth("ball", u=400, angle=0.3, short=0.065, long_=0.066, top=0.065)
     grasps = policy().rank(observe(wide, ball))
-    assert (grasps[0].u, grasps[0].angle) == (400, pytest.approx(0.3))
-    assert len(grasps) == 4                                   # both sides of both objects are offered
-    assert grasps[-1].u == 100                                # the cracker box's long side last
+    assert [(g.u, g.angle) for g in grasps] == [(400, pytest.approx(0.3)), (400, pytest.approx(0.3 + math.pi / 2))]
+
+
+def test_with_only_fitting_off_what_does_not_fit_ranks_last():
+    wide = truth("cracker", u=100, short=0.16, long_=0.21, top=0.07)
+    ball = truth("ball", u=400, angle=0.3, short=0.065, long_=0.066, top=0.065)
+    grasps = policy(only_fitting=False).rank(observe(wide, ball))
+    assert [g.u for g in grasps] == [400, 400, 100, 100]
 
 
 def test_a_blocked_landing_zone_ranks_below_a_clear_one():

@@ -13,20 +13,27 @@ import pybullet as p
 
 from adapters.pybullet.objects import ObjectSpec, Part
 
-# The pick bin, centred on the table origin under the camera; inner floor size and wall height.
-BIN_INNER = (0.60, 0.40)
-BIN_WALL_H = 0.10
+# The bins' walls (their floor sizes and wall height are [world] settings: bin_x_m, bin_y_m, bin_wall_m).
 BIN_WALL_T = 0.012
-PLACE_BIN_XY = (0.0, 0.62)   # beside the pick bin, out of the camera's view at 1 m
+PLACE_BIN_INNER = (0.60, 0.40)   # the blue place bin, beside the pick bin
+PLACE_BIN_GAP_M = 0.05           # at least this between the two bins' walls ...
+PLACE_BIN_MIN_Y_M = 0.62         # ... and its centre at least this far along +y: out of the camera's view at 1 m
 # Rolling (and spinning) friction arm of the softest object, metres: about half the contact patch a
 # plush toy flattens into under its own weight; scaled by softness (rigid objects keep 0.5 mm).
 SOFT_ROLLING_M = 0.01
 
 
-def build_bin(client: int, centre: tuple[float, float], color, friction: float) -> int:
+def place_bin_centre(pick_inner: tuple[float, float]) -> tuple[float, float]:
+    """The place bin beside the pick bin along +y (out of the overhead camera's view at 1 m)."""
+    beside = pick_inner[1] / 2 + 2 * BIN_WALL_T + PLACE_BIN_GAP_M + PLACE_BIN_INNER[1] / 2
+    return (0.0, max(PLACE_BIN_MIN_Y_M, beside))
+
+
+def build_bin(client: int, centre: tuple[float, float], inner: tuple[float, float], wall_h: float,
+              color, friction: float) -> int:
     """A bin from boxes (the tray URDF's grey texture cannot be replaced under EGL)."""
-    ix, iy = BIN_INNER[0] / 2, BIN_INNER[1] / 2
-    t, h = BIN_WALL_T, BIN_WALL_H
+    ix, iy = inner[0] / 2, inner[1] / 2
+    t, h = BIN_WALL_T, wall_h
     boxes = [  # (half extents, centre)
         ((ix + t, iy + t, 0.005), (0, 0, -0.005)),
         ((t / 2, iy + t, h / 2), (ix + t / 2, 0, h / 2)),

@@ -33,6 +33,12 @@ class PybulletWorldConfig(AdapterConfig):
     """Contact stiffness of the soft fingers' skin, N/m: silicone gives under a fingertip landing
     on an object (the rigid pads have rigid contact)."""
     bin_friction: float = Field(default=0.5, gt=0, le=2)
+    bin_x_m: float = Field(default=0.60, ge=0.2, le=1.2)
+    """The pick bin's inner floor along x (the image's width)."""
+    bin_y_m: float = Field(default=0.40, ge=0.2, le=0.75)
+    """... and along y (the image's height; a D435 at 1 m sees about 0.78 m of it)."""
+    bin_wall_m: float = Field(default=0.10, gt=0.02, le=0.3)
+    """Height of the bins' walls."""
     collision_force_n: float = Field(default=150.0, gt=0, le=500)
     """Vertical force on the tool during the descent that stops it: the emergency stop (150 N is
     the UR5's default protective-stop force limit)."""

@@ -29,6 +29,9 @@ Held = Callable[[], list[int]]   # the bodies the gripper holds now
 class Scene:
     def __init__(self, wcfg, step: Callable[[int], None]):
         self.wcfg = wcfg
+        self.inner = (wcfg.bin_x_m, wcfg.bin_y_m)   # the pick bin's floor, centred under the camera
+        self.wall_h = wcfg.bin_wall_m
+        self.place_xy = bodies.place_bin_centre(self.inner)
         self._step = step                     # steps the physics (with the mounted gripper's controller)
         self.client: int | None = None
         self.objects: dict[int, ObjectSpec] = {}
@@ -41,8 +44,9 @@ class Scene:
         w = self.wcfg
         self.client = client
         bodies.build_table(client)
-        self.pick_bin = bodies.build_bin(client, (0.0, 0.0), (0.97, 0.97, 0.97), w.bin_friction)
-        self.place_bin = bodies.build_bin(client, bodies.PLACE_BIN_XY, (0.15, 0.3, 0.85), w.bin_friction)
+        self.pick_bin = bodies.build_bin(client, (0.0, 0.0), self.inner, self.wall_h, (0.97, 0.97, 0.97), w.bin_friction)
+        self.place_bin = bodies.build_bin(client, self.place_xy, bodies.PLACE_BIN_INNER, self.wall_h,
+                                          (0.15, 0.3, 0.85), w.bin_friction)
         self.factory = bodies.BodyFactory(client, w.object_friction)
 
     # ------------------------------------------------------------ the pile
@@ -56,7 +60,7 @@ class Scene:
             chosen = rng.sample(pool, num_objects)
         else:
             chosen = [rng.choice(pool) for _ in range(num_objects)]
-        ix, iy = bodies.BIN_INNER[0] / 2 - 0.06, bodies.BIN_INNER[1] / 2 - 0.06
+        ix, iy = self.inner[0] / 2 - 0.06, self.inner[1] / 2 - 0.06
         z = self.wcfg.drop_height_m
         for spec in chosen:
             pos = (rng.uniform(-ix, ix), rng.uniform(-iy, iy), z)
@@ -98,7 +102,7 @@ class Scene:
     # ------------------------------------------------------------ in the bin or not
     def in_bin(self, body: int) -> bool:
         (x, y, z), _ = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
-        ix, iy = bodies.BIN_INNER[0] / 2 + 0.01, bodies.BIN_INNER[1] / 2 + 0.01
+        ix, iy = self.inner[0] / 2 + 0.01, self.inner[1] / 2 + 0.01
         return abs(x) <= ix and abs(y) <= iy and -0.02 < z < 0.5
 
     def sweep(self, held: Held) -> None:
@@ -106,7 +110,7 @@ class Scene:
         for body in list(self.objects):
             (x, y, z), _ = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
             is_held = body in held()
-            if not is_held and not self.in_bin(body) and (z < bodies.BIN_WALL_H + 0.05 or z < -0.5):
+            if not is_held and not self.in_bin(body) and (z < self.wall_h + 0.05 or z < -0.5):
                 self.leave_workspace(body)
 
     def leave_workspace(self, body: int) -> None:
@@ -145,7 +149,7 @@ class Scene:
 
     def drop_in_place_bin(self, held: list[int]) -> tuple[float, float, float]:
         """What is dropped into the place bin leaves this scene; returns where the tool lets go."""
-        dest = (bodies.PLACE_BIN_XY[0], bodies.PLACE_BIN_XY[1], 0.3)
+        dest = (self.place_xy[0], self.place_xy[1], 0.3)
         for b in held:
             p.removeBody(b, physicsClientId=self.client)
             del self.objects[b]
@@ -154,7 +158,7 @@ class Scene:
     def put_back(self, held: list[int]) -> tuple[float, float, float]:
         """Set what is held down at a random spot in the pick bin, at a random yaw, stacked if more
         than one; returns where the tool lets go. The caller lets it settle."""
-        ix, iy = bodies.BIN_INNER[0] / 2 - 0.07, bodies.BIN_INNER[1] / 2 - 0.07
+        ix, iy = self.inner[0] / 2 - 0.07, self.inner[1] / 2 - 0.07
         dest = (self._rng.uniform(-ix, ix), self._rng.uniform(-iy, iy), 0.3)
         z = None
         for b in held:
@@ -183,7 +187,7 @@ class Scene:
         """The pixels of the pick bin's floor, less FLOOR_EDGE_M at each side: the edge pixels mix
         the floor with the walls' shaded faces, and a 1-px line of wall joined any object near the
         left wall into one blob for the heuristic (its grasp then went to the blob's centre)."""
-        ix, iy = bodies.BIN_INNER[0] / 2 - FLOOR_EDGE_M, bodies.BIN_INNER[1] / 2 - FLOOR_EDGE_M
+        ix, iy = self.inner[0] / 2 - FLOOR_EDGE_M, self.inner[1] / 2 - FLOOR_EDGE_M
         us, vs = [], []
         for sx in (-1, 1):
             for sy in (-1, 1):

@@ -136,7 +136,7 @@ class Tool:
         target, error = self._miss(target)
         below = 0.0 if target.at_height else w.insertion_m
         tip_z = max(target.z_m - below, w.floor_clearance_m)
-        above = (target.x_m, target.y_m, max(tip_z + 0.10, bodies.BIN_WALL_H + 0.10))
+        above = (target.x_m, target.y_m, max(tip_z + 0.10, self.scene.wall_h + 0.10))
         t = self._free_move(above)
         self.carried = []
         self.error = [round(e, 5) for e in error]
