@@ -96,3 +96,23 @@ def test_graspcell_run_on_the_pybullet_cell_end_to_end(tmp_path):
                          cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     assert (tmp_path / "out" / "results.json").is_file()
+
+
+@pytest.mark.sim
+def test_the_bins_size_is_a_world_setting_and_the_place_bin_keeps_beside_it():
+    from adapters.pybullet import bodies
+    from adapters.pybullet.world import PybulletWorld
+    from controller.sim_config import sim_config
+
+    regions = {}
+    for y in (0.40, 0.70):
+        cfg = sim_config("omni4", "ycb_l1", world={"bin_y_m": y, "bin_wall_m": 0.05})
+        with PybulletWorld(cfg.world, cfg.context) as world:
+            u0, v0, u1, v1 = world.bin_region()
+            regions[y] = (u1 - u0, v1 - v0)
+            place_y = world.scene.place_xy[1]
+            assert place_y >= bodies.PLACE_BIN_MIN_Y_M
+            assert place_y - bodies.PLACE_BIN_INNER[1] / 2 > y / 2 + bodies.BIN_WALL_T   # beside, not overlapping
+            assert world.scene.wall_h == 0.05
+    assert regions[0.70][0] == regions[0.40][0]
+    assert regions[0.70][1] / regions[0.40][1] == pytest.approx(0.69 / 0.39, rel=0.03)   # less the floor's edge

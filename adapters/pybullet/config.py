@@ -39,6 +39,11 @@ class PybulletWorldConfig(AdapterConfig):
     """... and along y (the image's height; a D435 at 1 m sees about 0.78 m of it)."""
     bin_wall_m: float = Field(default=0.10, gt=0.02, le=0.3)
     """Height of the bins' walls."""
+    drop_x_m: float | None = Field(default=None, gt=0.05, le=1.2)
+    """Where a new pile is dropped and picked objects are put back, centred in the bin: x side ..."""
+    drop_y_m: float | None = Field(default=None, gt=0.05, le=0.75)
+    """... and y side (the paper's code put objects back within 0.345 x 0.45 m); default, either
+    unset: the bin less 6 cm (a pile) or 7 cm (a put-back) at each wall."""
     collision_force_n: float = Field(default=150.0, gt=0, le=500)
     """Vertical force on the tool during the descent that stops it: the emergency stop (150 N is
     the UR5's default protective-stop force limit)."""

@@ -60,7 +60,7 @@ class Scene:
             chosen = rng.sample(pool, num_objects)
         else:
             chosen = [rng.choice(pool) for _ in range(num_objects)]
-        ix, iy = self.inner[0] / 2 - 0.06, self.inner[1] / 2 - 0.06
+        ix, iy = self._drop_half(0.06)
         z = self.wcfg.drop_height_m
         for spec in chosen:
             pos = (rng.uniform(-ix, ix), rng.uniform(-iy, iy), z)
@@ -70,6 +70,14 @@ class Scene:
             z += 2 * max(spec.half_extents()) + 0.01
         self.settle(self.wcfg.settle_s + 0.1 * len(chosen))
         self.left_workspace = []
+
+    def _drop_half(self, wall_margin_m: float) -> tuple[float, float]:
+        """Half-sides of where objects are dropped: `[world] drop_x_m` x `drop_y_m` when set, else the
+        bin less `wall_margin_m` at each wall."""
+        w = self.wcfg
+        if w.drop_x_m is not None and w.drop_y_m is not None:
+            return w.drop_x_m / 2, w.drop_y_m / 2
+        return self.inner[0] / 2 - wall_margin_m, self.inner[1] / 2 - wall_margin_m
 
     def clear_objects(self) -> None:
         self._frozen.clear()
@@ -158,7 +166,7 @@ class Scene:
     def put_back(self, held: list[int]) -> tuple[float, float, float]:
         """Set what is held down at a random spot in the pick bin, at a random yaw, stacked if more
         than one; returns where the tool lets go. The caller lets it settle."""
-        ix, iy = self.inner[0] / 2 - 0.07, self.inner[1] / 2 - 0.07
+        ix, iy = self._drop_half(0.07)
         dest = (self._rng.uniform(-ix, ix), self._rng.uniform(-iy, iy), 0.3)
         z = None
         for b in held:
