@@ -96,7 +96,9 @@ def test_single_runs_each_object_alone_and_aggregates_per_object_level_and_seed(
     assert record["objects"] == record["object"] == "ycb_l1:object1"
     # the protocol, in the resolved config saved with the results
     assert doc["config"]["task"]["place"] == "back" and doc["config"]["task"]["num_objects"] == 1
-    assert doc["config"]["cycle"]["consecutive_failures_limit"] == 4
+    assert (doc["config"]["task"]["trials"], doc["config"]["task"]["attempts"]) == (4, 1)   # a scene per attempt
+    assert doc["runs"][0]["scene_seeds"] == [0, 1, 2, 3] and doc["runs"][4]["scene_seeds"] == [7, 8, 9, 10]
+    assert doc["protocol"]["between_attempts"] == "scene re-dropped"
 
     on_disk = json.loads((tmp_path / "results.json").read_text())
     assert on_disk["per_level"] == doc["per_level"]
@@ -110,12 +112,14 @@ def test_single_counts_attempts_never_made_as_failures(tmp_path):
                        policy={"type": "scripted", "script": ["grasp", "grasp", "none"], "fixed": False})
     doc = eval_single(cfg, out=tmp_path, print_table=quiet)
     run, = doc["runs"]
-    assert run["reason"] == "no_grasp" and run["attempted"] == 2 and run["not_attempted"] == 4
+    # each attempt is its own scene: the policy's third plan of every three finds nothing there
+    assert run["reasons"] == {"budget_spent": 4, "no_grasp": 2}
+    assert run["attempted"] == 4 and run["not_attempted"] == 2
     block = doc["per_object"]["ycb_l1:object5"]
-    assert (block["successes"], block["attempts"], block["attempted"]) == (2, 6, 2)
-    assert block["success_rate"] == pytest.approx(2 / 6)
-    assert block["outcomes"] == {"success": 2, "not_attempted": 4}
-    assert doc["totals"]["not_attempted"] == 4
+    assert (block["successes"], block["attempts"], block["attempted"]) == (4, 6, 4)
+    assert block["success_rate"] == pytest.approx(4 / 6)
+    assert block["outcomes"] == {"success": 4, "not_attempted": 2}
+    assert doc["totals"]["not_attempted"] == 2
 
 
 def test_single_is_replayable_from_its_seeds(tmp_path):

@@ -5,9 +5,9 @@
     graspcell eval clutter --objects ycb_l1+ycb_l2 --trials 5 --attempts 20 --seeds 0 100 --out runs/clutter
 
 `single`: each object of the sets alone in the bin (`[task] objects = "<set>:<name>"`,
-`num_objects = 1`, the names from `World.set_members`), `attempts` attempts each, every picked
-object put back (`place = "back"`) and no early end for failures in a row; per-object, per-level
-and per-seed success rates. `clutter`: `trials` clutter-removal trials of `attempts` attempts on
+`num_objects = 1`, the names from `World.set_members`), `attempts` attempts each, each attempt on
+its own scene (the object dropped alone from scene seed `seed + k - 1` for attempt k: one trial
+per attempt); per-object, per-level and per-seed success rates. `clutter`: `trials` clutter-removal trials of `attempts` attempts on
 `num_objects` objects; the trial ends when the bin is clear or the budget is spent (the paper's
 protocol) unless `cycle.consecutive_failures_limit` is set explicitly; success and declutter rates.
 
@@ -18,6 +18,7 @@ evaluation keeps what it finished.
 
 from __future__ import annotations
 
+from collections import Counter
 from pathlib import Path
 from typing import Any, Callable
 
@@ -44,13 +45,17 @@ def eval_single(cfg: Config, *, out: str | Path, seeds: list[int] | None = None,
     out_dir = prepare_out_dir(out)
     seeds = check_seeds(seeds, cfg)
     n = cfg.task.attempts
-    base = derive(cfg, {"task": {"num_objects": 1, "trials": 1, "place": "back"},
-                        "cycle": {"consecutive_failures_limit": n}})
+    # One protocol for every single-object figure: each attempt is its own scene, the object dropped
+    # alone from scene seed S + k - 1 for attempt k (as benchmarks/calibrate.py does). A miss then
+    # leaves nothing behind: not the object where the last grasp pushed it, nor the failure memory
+    # that would forbid a deterministic policy its one grasp and end the trial with attempts owed.
+    base = derive(cfg, {"task": {"num_objects": 1, "trials": n, "attempts": 1, "place": "back"},
+                        "cycle": {"consecutive_failures_limit": 1}})
     names = single_objects(base)
     log.info("eval single", objects=cfg.task.objects, count=len(names), attempts_per_object=n, seeds=seeds,
              resolved=base.to_dict())
     protocol = {"kind": "single", "objects": cfg.task.objects, "object_names": names,
-                "attempts_per_object": n, "seeds": seeds}
+                "attempts_per_object": n, "seeds": seeds, "between_attempts": "scene re-dropped"}
     runs: list[dict[str, Any]] = []
     records: list[dict[str, Any]] = []
     doc: dict[str, Any] = {}
@@ -59,10 +64,11 @@ def eval_single(cfg: Config, *, out: str | Path, seeds: list[int] | None = None,
             run_cfg = derive(base, {"task": {"objects": name}, "cell": {"seed": seed}})
             board = run_cell(run_cfg, listeners)
             tagged = [{**r, "object": name, "level": level_of(name), "seed": seed} for r in board.records]
-            end = board.summaries[-1] if board.summaries else {}
-            runs.append({"object": name, "level": level_of(name), "seed": seed, "scene_seed": end.get("scene_seed"),
+            reasons = Counter(s.get("reason") for s in board.summaries)
+            runs.append({"object": name, "level": level_of(name), "seed": seed,
+                         "scene_seeds": [s.get("scene_seed") for s in board.summaries],
                          "attempted": len(tagged), "not_attempted": max(0, n - len(tagged)),
-                         "reason": end.get("reason")})
+                         "reasons": dict(sorted(reasons.items()))})
             records += tagged
             doc = _single_document(base, protocol, runs, records)
             write_results(out_dir, doc, single_table(doc))
