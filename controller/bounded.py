@@ -2,8 +2,10 @@
 
 No state machine can interrupt a call that blocks, so every adapter call goes through one worker
 thread and the runner waits at most the state's bound for it. Calls run one at a time, in order:
-a call that overran keeps the worker busy and the next call queues behind it (its own bound still
-applies), so an adapter is never entered by two threads at once.
+a call that overran keeps the worker busy and the next call queues behind it, so an adapter is never
+entered by two threads at once. A call's bound counts from when it starts; how long it may wait
+behind an overrunning call is bounded apart (`wait_s`), and a call that gives up waiting is cancelled,
+never run late. Timeouts name the adapter call that overran (of a batch, the one running) and the state.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import itertools
 import os
 import queue
 import threading
+import time
 from typing import Any, Callable
 
 from adapters.core.errors import AdapterError, AdapterTimeout
@@ -35,6 +38,26 @@ def pin_current_thread(cpu: int | str | None) -> set[int] | None:
     return old
 
 
+class QueuedTimeout(AdapterTimeout):
+    """A call that never started within its wait: it queued behind a call still running past its own
+    bound. It was cancelled (it never runs late); `behind` names the call that held the worker."""
+
+    def __init__(self, message: str, behind: str | None):
+        super().__init__(message)
+        self.behind = behind
+
+
+class _Request:
+    __slots__ = ("id", "fn", "args", "kwargs", "state", "timeout_s", "current", "started", "cancelled")
+
+    def __init__(self, call_id: int, fn, args, kwargs, state: str | None, timeout_s: float):
+        self.id, self.fn, self.args, self.kwargs = call_id, fn, args, kwargs
+        self.state, self.timeout_s = state, timeout_s
+        self.current = fn                 # the call running now (one of a batch's, once it runs)
+        self.started: float | None = None  # time.monotonic() when the worker took it
+        self.cancelled = False
+
+
 class BoundedCaller:
     """`pin_cpu`: run the worker on that CPU. With the runner thread pinned to the same CPU, a
     hand-off is a switch on one CPU instead of waking an idle one (~0.3 ms on this VM's vCPUs);
@@ -45,50 +68,105 @@ class BoundedCaller:
         self._requests: queue.SimpleQueue = queue.SimpleQueue()
         self._results: queue.SimpleQueue = queue.SimpleQueue()
         self._ids = itertools.count(1)
+        self._lock = threading.Lock()              # a request is either taken by the worker or cancelled
+        self._running: _Request | None = None      # what the worker is doing now
         self._thread = threading.Thread(target=self._work, name=name, daemon=True)
         self._thread.start()
 
-    def call(self, timeout_s: float, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
-        """`fn(*args, **kwargs)` on the worker; AdapterTimeout past `timeout_s`, AdapterError if it raised."""
-        call_id = next(self._ids)
-        self._requests.put((call_id, fn, args, kwargs))
+    def call(self, timeout_s: float, fn: Callable[..., Any], *args: Any, state: str | None = None,
+             wait_s: float | None = None, **kwargs: Any) -> Any:
+        """`fn(*args, **kwargs)` on the worker; AdapterError if it raised; AdapterTimeout when it ran
+        past `timeout_s` (counted from when it started) or, as QueuedTimeout, when it waited more than
+        `wait_s` (default `timeout_s`) behind an earlier call without starting. `state` names the
+        cycle's state in the messages."""
+        return self._call(_Request(next(self._ids), fn, args, kwargs, state, timeout_s),
+                          timeout_s if wait_s is None else wait_s)
+
+    def call_all(self, timeout_s: float, calls, *, state: str | None = None, wait_s: float | None = None) -> list[Any]:
+        """Several calls `(fn, *args)` made in order in one hand-off (one bound for all); their results.
+        The first that raises ends the batch, and the error names it; a timeout names the call that overran."""
+        calls = list(calls)
+        request = _Request(next(self._ids), _in_order, (calls,), {}, state, timeout_s)
+        request.args = (calls, request)
+        if calls:
+            request.current = calls[0][0]
+        return self._call(request, timeout_s if wait_s is None else wait_s)
+
+    def close(self) -> None:
+        self._requests.put(_STOP)
+
+    def _call(self, req: _Request, wait_s: float) -> Any:
+        timeout_s = req.timeout_s
+        queued_at = time.monotonic()
+        self._requests.put(req)
         while True:
+            started = req.started
+            now = time.monotonic()
+            if started is None:
+                # not taken yet: wait in steps no longer than its own bound, so that once it starts, its
+                # bound (from its start) is never overshot
+                left = min(timeout_s, queued_at + wait_s - now)
+                if left <= 0:
+                    with self._lock:
+                        if req.started is None:
+                            req.cancelled = True
+                            raise self._queued_timeout(req, wait_s)
+                    continue
+            else:
+                left = started + timeout_s - now
+                if left <= 0:
+                    raise AdapterTimeout(f"{_name(req.current)} did not return within {timeout_s:g} s{_in(req.state)}")
             try:
-                rid, ok, value = self._results.get(timeout=timeout_s)
+                rid, ok, value = self._results.get(timeout=left)
             except queue.Empty:
-                raise AdapterTimeout(f"{_name(fn)} did not return within {timeout_s:g} s") from None
-            if rid != call_id:
+                continue
+            if rid != req.id:
                 continue  # the late answer of a call that already timed out
             if ok:
                 return value
             if isinstance(value, AdapterError):
                 raise value
-            raise AdapterError(f"{_name(fn)}: {type(value).__name__}: {value}") from value
+            raise AdapterError(f"{_name(req.fn)}: {type(value).__name__}: {value}") from value
 
-    def call_all(self, timeout_s: float, calls) -> list[Any]:
-        """Several calls `(fn, *args)` made in order in one hand-off (one bound for all); their results.
-        The first that raises ends the batch, and the error names it."""
-        return self.call(timeout_s, _in_order, calls)
-
-    def close(self) -> None:
-        self._requests.put(_STOP)
+    def _queued_timeout(self, req: _Request, wait_s: float) -> QueuedTimeout:
+        running = self._running
+        if running is None:
+            behind, detail = None, "the worker was still busy"
+        else:
+            behind = _name(running.current)
+            over = time.monotonic() - (running.started or 0.0) - running.timeout_s
+            detail = (f"queued behind {behind}{_in(running.state)}, still running {over:.1f} s past its "
+                      f"{running.timeout_s:g} s bound")
+        return QueuedTimeout(f"{_name(req.current)} did not start within {wait_s:g} s{_in(req.state)}: {detail}", behind)
 
     def _work(self) -> None:
         pin_current_thread(self._pin_cpu)
         while True:
-            item = self._requests.get()
-            if item is _STOP:
+            req = self._requests.get()
+            if req is _STOP:
                 return
-            call_id, fn, args, kwargs = item
+            with self._lock:
+                if req.cancelled:
+                    continue          # it gave up waiting: never run a call late
+                req.started = time.monotonic()
+                self._running = req
             try:
-                self._results.put((call_id, True, fn(*args, **kwargs)))
+                result = (req.id, True, req.fn(*req.args, **req.kwargs))
             except BaseException as exc:  # noqa: BLE001 - reported to the caller, who routes it to fault
-                self._results.put((call_id, False, exc))
+                result = (req.id, False, exc)
+            self._running = None
+            self._results.put(result)
 
 
-def _in_order(calls) -> list[Any]:
+def _in(state: str | None) -> str:
+    return f" (state {state})" if state else ""
+
+
+def _in_order(calls, request: _Request | None = None) -> list[Any]:
     results = []
     for fn, *args in calls:
+        if request is not None:
+            request.current = fn
         try:
             results.append(fn(*args))
         except AdapterError:

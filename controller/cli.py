@@ -4,7 +4,8 @@
     graspcell config show config/default.toml --set policy.type=heuristic
     graspcell diagram --out docs/pick_cycle.svg
 
-Exit status: 0 done, 2 bad input (one line on stderr naming what is wrong), 1 a failure while running.
+Exit status: 0 done, 2 bad input (one line on stderr naming what is wrong), 1 a failure while running
+(for `run`, also any trial ended by faults in a row: its results are written, the line names the last fault).
 """
 
 from __future__ import annotations

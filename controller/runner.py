@@ -58,6 +58,8 @@ class Runner:
         self.scene_seed = cfg.cell.seed
         self.objects_left: int | None = None
         self.stopping = False
+        self.trials_ended_on_faults = 0                 # trials whose faults in a row ended them
+        self.last_fault_ending: tuple[int, str] | None = None   # (trial, its last fault) of the latest such
         self._pending_gripper: str | None = None
         self._pending_policy: Config | None = None
         self._observation: Observation | None = None
@@ -119,6 +121,9 @@ class Runner:
             if self.machine.is_done:
                 break
             self._steps[self.machine.state]()
+        if self.machine.end_reason == "faults":
+            self.trials_ended_on_faults += 1
+            self.last_fault_ending = (trial, self.machine.fault_reason or "fault")
         summary = self.scoreboard.summary(self.view, done=True, reason=self.machine.end_reason)
         self._emit("on_summary", self.view, summary)
         structlog.contextvars.unbind_contextvars("attempt")
@@ -127,9 +132,17 @@ class Runner:
     # ------------------------------------------------------------ one state's work each
     def _work(self, state: str, *calls):
         """The state's adapter calls, made in order in one bounded hand-off to the worker; their
-        results, or None after the failure was routed to `fault`."""
+        results, or None after the failure was routed to `fault`.
+
+        The bound counts from when the calls start. Queued behind a call that overran (already one
+        fault), they wait for it up to `consecutive_faults_limit` bounds of their own, so that a
+        hung call that comes back is one fault, not one more for each state that waited on it; one
+        that stays hung counts again after each such wait, so that the faults limit ends the trial."""
+        cycle = self.cfg.cycle
+        bound = getattr(cycle.timeouts, state)
         try:
-            return self.caller.call_all(getattr(self.cfg.cycle.timeouts, state), calls)
+            return self.caller.call_all(bound, calls, state=self.machine.state,
+                                        wait_s=bound * cycle.consecutive_faults_limit)
         except AdapterTimeout as exc:
             self.machine.send("timed_out", error=str(exc))
         except AdapterError as exc:

@@ -8,6 +8,10 @@ With `[bus] enabled` the cell publishes its status and answers commands on Zenoh
 SIGINT/SIGTERM ask for a stop: the attempt in flight finishes, the trial ends at the next safe point,
 its final summary is published, everything is undeclared and the session closed before the process
 exits 0. A second signal stops at once (exit 130).
+
+A run any of whose trials was ended by faults (`consecutive_faults_limit` in a row: end reason
+`faults`) writes its results as any other, then fails: RunFailure, exit 1, one line naming the last
+fault (which adapter call raised or overran, in which state).
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from typing import Any
 
 import structlog
 
+from adapters.core.errors import RunFailure
 from controller.cell import Cell
 from controller.commands import CommandQueue
 from controller.config import Config
@@ -63,7 +68,25 @@ def run_job(cfg: Config, *, trials: int | None = None, forever: bool = False, ou
         doc = results_document(resolved, totals, board.records, trials=board.summaries)
         path = write_results(out_dir, doc, table)
         log.info("results written", path=str(path))
+    if runner.trials_ended_on_faults:
+        raise _ended_on_faults(runner, totals)
     return totals
+
+
+def _ended_on_faults(runner: Runner, totals: dict[str, Any]) -> RunFailure:
+    """The run failed if any of its trials was ended by faults in a row: one line naming the last fault
+    (its results are written by then); `totals` rides along for callers that want them."""
+    trial, reason = runner.last_fault_ending
+    reason = " ".join(reason.split())
+    n, of = runner.trials_ended_on_faults, totals["trials"]
+    limit = runner.cfg.cycle.consecutive_faults_limit
+    if of == 1:
+        text = f"trial {trial} ended on faults ({limit} in a row); the last: {reason}"
+    else:
+        text = f"{n} of {of} trials ended on faults ({limit} in a row); the last, in trial {trial}: {reason}"
+    failure = RunFailure(text)
+    failure.totals = totals
+    return failure
 
 
 def _open_bus(cfg: Config):
