@@ -39,8 +39,20 @@ class BusConfig(StrictModel):
     """Publish each observed frame on `graspcell/<cell>/camera/rgb` (JPEG, may be dropped under load)."""
     frame_quality: int = Field(default=80, ge=10, le=100)
     """JPEG quality of the published frames."""
+    model_dirs: list[str] = ["models"]
+    """Directories a `policy` command may take a `model` from (symlinks and `..` resolved first); the
+    directory of the configured `[policy] model` is allowed as well. A relative directory is looked up
+    like `[policy] model`: in the current directory, else in graspcell's own tree (the shipped
+    `models/`). `[]`: only the configured model's directory."""
 
     @field_validator("listen", "connect")
     @classmethod
     def _endpoints(cls, value: list[str]) -> list[str]:
         return [check_endpoint(e) for e in value]
+
+    @field_validator("model_dirs")
+    @classmethod
+    def _dirs(cls, value: list[str]) -> list[str]:
+        if any(not d.strip() for d in value):
+            raise ValueError("an empty directory name")
+        return value

@@ -17,10 +17,12 @@ from __future__ import annotations
 
 import json
 import queue
+import re
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Protocol
 
-from adapters.core.errors import CommandError, ConfigError
+from adapters.core.errors import CommandError, ConfigError, ModelFileError
 from adapters.core.profiles import check_finger_config
 from controller.config import Config
 from controller.machine import PickCycle
@@ -31,6 +33,9 @@ if TYPE_CHECKING:  # pragma: no cover
 
 MAX_PAYLOAD_BYTES = 8192
 """A command is a few dozen bytes; anything this big is a mistake or an attack."""
+MAX_DEPTH = 16
+"""A command nests two deep (the object, its args); checked on the bytes before decoding, so no payload
+reaches the recursive decoder deep enough to raise RecursionError."""
 NOW, AFTER_ATTEMPT, NEXT_OBSERVE = "now", "after the attempt in flight", "at the next observe"
 ALREADY = "already requested"
 
@@ -81,6 +86,41 @@ class CommandQueue:
 def check_gripper(name: Any) -> str:
     """`name` when it names a finger configuration; ConfigError listing the allowed ones otherwise."""
     return check_finger_config(name)
+
+
+def model_dirs(cfg: Config) -> list[Path]:
+    """The directories a `policy` command may take a model from, resolved: `[bus] model_dirs` and the
+    directory of the configured `[policy] model`."""
+    dirs = [model_path(d).resolve() for d in cfg.bus.model_dirs]
+    configured = getattr(cfg.policy, "model", "")
+    if isinstance(configured, str) and configured:
+        dirs.append(model_path(configured).resolve().parent)
+    return list(dict.fromkeys(dirs))
+
+
+def check_model(cfg: Config, model: str) -> Path:
+    """The resolved path of `model` when it is a graspcell model (weights + sidecar, header read, torch
+    not imported) inside one of `model_dirs(cfg)`; CommandError (one line) otherwise. A path outside
+    them gets the same answer whether or not it exists, so a client cannot probe the file system."""
+    dirs = model_dirs(cfg)
+    try:
+        path = model_path(model).resolve()
+        inside = any(path.is_relative_to(d) for d in dirs)
+        side = path.with_suffix(".json").resolve() if inside else path
+        inside = inside and path.is_file() and any(side.is_relative_to(d) for d in dirs)
+    except (OSError, RuntimeError, ValueError):   # a symlink loop, a NUL byte
+        inside = False
+    if not inside:
+        where = ", ".join(str(d) for d in dirs) or "none"
+        raise CommandError(f"policy: model '{model[:200]}' not found in the cell's model directories "
+                           f"({where}; set [bus] model_dirs)")
+    from policies.fcn.checkpoint import check_model_file
+
+    try:
+        check_model_file(path)
+    except ModelFileError as exc:
+        raise CommandError(f"policy: {exc}") from None
+    return path
 
 
 def check_policy(cfg: Config, name: Any, model: Any = None) -> Config:
@@ -173,9 +213,10 @@ def _answer_gripper(view: "CycleView", args: dict[str, Any]) -> Answer:
 def _answer_policy(view: "CycleView", args: dict[str, Any]) -> Answer:
     _refuse_if_ending(view, "policy")
     model = args.get("model")
-    if model is not None and not model_path(model).is_file():
-        # checked here so the reply says so; the swap itself would only log its failure
-        raise CommandError(f"policy: model file '{model}' not found on the cell's host")
+    if model is not None:
+        # checked in full here so the reply says so (the swap itself would only log its failure, after
+        # loading torch and the weights); the swap then loads the very file checked
+        model = str(check_model(view.cfg, model))
     cfg = check_policy(view.cfg, args["name"], model)
     return {"name": args["name"], "model": model}, {"applies": NEXT_OBSERVE, "policy": cfg.policy.type,
                                                     "state": view.state}
@@ -200,21 +241,73 @@ TABLE: dict[str, Command] = {c.name: c for c in (
 COMMANDS = tuple(TABLE)
 
 
+_TOKENS = re.compile(rb'\\.|["\[\]{}]', re.DOTALL)   # an escape pair, a quote, a bracket
+
+
+def nesting_depth(data: bytes, limit: int = MAX_DEPTH) -> int:
+    """How deep the JSON text `data` nests arrays and objects (brackets inside strings do not count),
+    without decoding it, in one linear pass; stops counting once past `limit`."""
+    depth = deepest = 0
+    in_string = False
+    for m in _TOKENS.finditer(data):
+        token = m.group()
+        if token == b'"':
+            in_string = not in_string
+        elif in_string or len(token) == 2:
+            continue
+        elif token in (b"[", b"{"):
+            depth += 1
+            if depth > deepest:
+                deepest = depth
+                if deepest > limit:
+                    break
+        else:
+            depth -= 1
+    return deepest
+
+
+class _DuplicateKey(ValueError):
+    pass
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKey(key)
+        out[key] = value
+    return out
+
+
 def parse_command(payload: bytes | str | None) -> Request:
-    """The request a payload asks for; CommandError (one line, saying what is allowed) otherwise."""
+    """The request a payload asks for; CommandError (one line, saying what is allowed) otherwise.
+    Size and nesting are bounded before the payload is decoded; a key given twice (at any level) is
+    refused, not taken as the last one."""
     if payload is None or len(payload) == 0:
         raise CommandError('empty payload; send {"command": NAME, "args": {...}}')
+    if isinstance(payload, str):
+        if len(payload) > MAX_PAYLOAD_BYTES:   # at least this many bytes: refuse before encoding
+            raise CommandError(f"payload too large: {len(payload)} characters; at most {MAX_PAYLOAD_BYTES} bytes")
+        try:
+            payload = payload.encode("utf-8")
+        except UnicodeEncodeError:
+            raise CommandError("payload is not UTF-8 text") from None
     if len(payload) > MAX_PAYLOAD_BYTES:
         raise CommandError(f"payload too large: {len(payload)} bytes; at most {MAX_PAYLOAD_BYTES}")
-    if isinstance(payload, bytes):
-        try:
-            payload = payload.decode("utf-8")
-        except UnicodeDecodeError:
-            raise CommandError("payload is not UTF-8 text") from None
+    if nesting_depth(payload) > MAX_DEPTH:
+        raise CommandError(f"payload nested deeper than {MAX_DEPTH} levels; a command nests 2")
     try:
-        body = json.loads(payload)
+        text = payload.decode("utf-8")
+    except UnicodeDecodeError:
+        raise CommandError("payload is not UTF-8 text") from None
+    try:
+        body = json.loads(text, object_pairs_hook=_unique_keys)
+    except _DuplicateKey as exc:
+        raise CommandError(f"duplicate key '{str(exc)[:40]}' in payload; give each key once") from None
     except json.JSONDecodeError as exc:
         raise CommandError(f"payload is not JSON: {exc.msg} at char {exc.pos}") from None
+    except (ValueError, RecursionError) as exc:   # e.g. an integer past Python's digit limit
+        raise CommandError(f"payload is not JSON: {str(exc).splitlines()[0][:80]}") from None
     if not isinstance(body, dict):
         raise CommandError(f'payload must be a JSON object {{"command": ..., "args": {{...}}}}, got {type(body).__name__}')
     kind = body.get("command")
@@ -254,6 +347,8 @@ class CommandDesk:
             request = parse_command(payload)
         except CommandError as exc:
             return {"ok": False, "error": str(exc), "command": None}
+        except Exception as exc:  # noqa: BLE001 - no payload may go unanswered
+            return {"ok": False, "error": f"internal error: {type(exc).__name__}", "command": None}
         try:
             return {"ok": True, "error": None, "command": request.kind, **self._act(request)}
         except (CommandError, ConfigError) as exc:

@@ -117,6 +117,9 @@ MALFORMED = [
     (b'{"command": "resume"}', "not paused"),
     (b'{"command": "policy", "args": {"name": "fcn", "model": "/no/such/model.safetensors"}}', "not found"),
     (b'{"command": "stop", "pad": "' + b"x" * 20000 + b'"}', "payload too large"),
+    (b'{"command": "stop", "x": ' + b"[" * 1000 + b"]" * 1000 + b"}", "nested deeper than"),   # was: no reply
+    (b'{"command": "status", "command": "stop"}', "duplicate key 'command'"),               # was: a stop
+    (b'{"command": "policy", "args": {"name": "fcn", "model": "/etc/passwd"}}', "model directories"),  # was: ok
 ]
 
 

@@ -9,14 +9,18 @@ Regenerate after a deliberate change: `python -m tests.test_bus_messages` (then 
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
 
 from controller import messages as msgs
-from controller.commands import MAX_PAYLOAD_BYTES, parse_command
+from controller.commands import MAX_PAYLOAD_BYTES, CommandDesk, CommandQueue, parse_command
+from controller.listeners.base import CycleView
 from controller.endpoints import check_endpoint, is_loopback, split, with_port
 from adapters.core.errors import CommandError
+from policies.config import SHIPPED_ROOT
+from tests.conftest import scripted_config
 
 GOLDEN = Path(__file__).parent / "golden"
 T = 1797220000.125
@@ -116,6 +120,147 @@ def test_malformed_commands_are_one_line_errors(payload, says):
     with pytest.raises(CommandError, match=None) as info:
         parse_command(payload)
     assert says in str(info.value) and "\n" not in str(info.value)
+
+
+DEEP = b'{"command": "status", "x": ' + b"[" * 1000 + b"]" * 1000 + b"}"
+
+
+@pytest.mark.parametrize("payload, says", [
+    (DEEP, "nested deeper than"),                              # was a RecursionError: no reply at all
+    (b"[" * 5000, "nested deeper than"),
+    (b'{"command": "status", "x": ' + b"{\"a\": " * 40 + b"1" + b"}" * 40 + b"}", "nested deeper than"),
+    (b'{"command": "status", "n": ' + b"9" * 5000 + b"}", "not JSON"),   # int digits limit: a ValueError
+    ("é" * 5000, "too large"),                                 # counted in bytes, not characters
+    (b'{"command": "status", "command": "stop"}', "duplicate key 'command'"),
+    (b'{"command": "policy", "args": {"name": "fcn", "name": "heuristic"}}', "duplicate key 'name'"),
+    (b'{"command": "stop", "x": {"a": 1, "a": 2}}', "duplicate key 'a'"),   # at every level
+])
+def test_hostile_payloads_are_one_line_errors(payload, says):
+    with pytest.raises(CommandError) as info:
+        parse_command(payload)
+    assert says in str(info.value) and "\n" not in str(info.value)
+
+
+def test_brackets_inside_strings_do_not_count_as_nesting():
+    request = parse_command(b'{"command": "gripper", "args": {"name": "' + b"[{" * 100 + b'\\"]"}}')
+    assert request.args["name"].startswith("[{")
+
+
+@pytest.mark.parametrize("payload", [DEEP, b'{"command": "status", "command": "stop"}', b"[" * 5000])
+def test_the_desk_answers_hostile_payloads(payload):
+    desk = CommandDesk(CommandQueue(), status=lambda: {"state": "idle"})
+    reply = desk.handle(payload)
+    assert reply["ok"] is False and "\n" not in reply["error"]
+
+
+# ---------------------------------------------------------------- policy model=PATH
+
+SHIPPED_MODEL = SHIPPED_ROOT / "models" / "rigidsoft-1k-fast.safetensors"
+
+
+def _view(cfg):
+    return CycleView(cell_id="c", trial=1, scene_seed=0, state="observe", attempt=1, gripper="omni4",
+                     policy=cfg.policy.type, objects_left=5, pause_requested=False, end_requested=None,
+                     stopping=False, pending_gripper=None, pending_policy=None, cfg=cfg)
+
+
+def _desk(cfg=None):
+    commands = CommandQueue()
+    commands.publish(_view(cfg or scripted_config()))
+    return CommandDesk(commands, status=lambda: {}), commands
+
+
+def _policy(desk, model, name="fcn"):
+    return desk.handle(json.dumps({"command": "policy", "args": {"name": name, "model": str(model)}}))
+
+
+def _copy_model(dst_dir, stem="m"):
+    dst_dir.mkdir(parents=True, exist_ok=True)
+    weights = dst_dir / f"{stem}.safetensors"
+    shutil.copy(SHIPPED_MODEL, weights)
+    shutil.copy(SHIPPED_MODEL.with_suffix(".json"), weights.with_suffix(".json"))
+    return weights
+
+
+def test_a_shipped_model_is_accepted_and_queued():
+    desk, commands = _desk()
+    reply = _policy(desk, "models/rigidsoft-1k-fast.safetensors")
+    assert reply["ok"], reply
+    [request] = commands.drain()
+    assert request.kind == "policy" and Path(request.args["model"]) == SHIPPED_MODEL.resolve()
+
+
+@pytest.mark.parametrize("model", ["/etc/passwd", "/proc/self/mem", "/no/such/model.safetensors",
+                                   str(SHIPPED_ROOT / "models" / ".." / "pyproject.toml"),
+                                   "models/../pyproject.toml", "../../../../../etc/passwd"])
+def test_a_model_outside_the_model_directories_is_refused_alike(model):
+    desk, commands = _desk()
+    reply = _policy(desk, model)
+    assert reply["ok"] is False and "\n" not in reply["error"]
+    assert "not found in the cell's model directories" in reply["error"]
+    assert str(SHIPPED_ROOT / "models") in reply["error"]        # names where models may come from
+    assert commands.drain() == []
+
+
+def test_a_symlink_out_of_a_model_directory_is_refused(tmp_path):
+    allowed = tmp_path / "models"
+    _copy_model(tmp_path / "elsewhere")
+    allowed.mkdir()
+    (allowed / "m.safetensors").symlink_to(tmp_path / "elsewhere" / "m.safetensors")
+    (allowed / "m.json").symlink_to(tmp_path / "elsewhere" / "m.json")
+    desk, commands = _desk(scripted_config(bus={"model_dirs": [str(allowed)]}))
+    reply = _policy(desk, allowed / "m.safetensors")
+    assert reply["ok"] is False and "model directories" in reply["error"], reply
+    assert commands.drain() == []
+
+
+def test_bus_model_dirs_and_the_configured_models_directory_are_allowed(tmp_path):
+    extra = _copy_model(tmp_path / "extra")
+    desk, _ = _desk(scripted_config(bus={"model_dirs": [str(tmp_path / "extra")]}))
+    assert _policy(desk, extra)["ok"]
+    assert _policy(desk, SHIPPED_MODEL)["ok"] is False             # the default list was replaced
+    configured = _copy_model(tmp_path / "mine", "first")
+    second = _copy_model(tmp_path / "mine", "second")
+    desk, _ = _desk(scripted_config(policy={"type": "fcn", "model": str(configured)}))
+    assert _policy(desk, second)["ok"]
+    assert _policy(desk, SHIPPED_MODEL)["ok"]                        # the default list still holds
+
+
+@pytest.mark.parametrize("damage, says", [
+    (lambda w: w.with_suffix(".json").unlink(), "no sidecar"),
+    (lambda w: w.write_bytes(b"\x00" * 64), "not a safetensors weights file"),
+    (lambda w: w.write_bytes(w.read_bytes()[:1000]), "not a safetensors weights file"),
+    (lambda w: w.with_suffix(".json").write_text('{"schema": "other/1"}'), "schema 'other/1'"),
+])
+def test_a_file_in_a_model_directory_that_is_not_a_model_is_refused(tmp_path, damage, says):
+    weights = _copy_model(tmp_path / "models")
+    damage(weights)
+    desk, commands = _desk(scripted_config(bus={"model_dirs": [str(tmp_path / "models")]}))
+    reply = _policy(desk, weights)
+    assert reply["ok"] is False and says in reply["error"] and "\n" not in reply["error"], reply
+    assert commands.drain() == []
+
+
+def test_checking_a_model_on_the_bus_does_not_import_torch():
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom tests.test_bus_messages import _desk, _policy\n"
+            "desk, commands = _desk()\n"
+            "assert _policy(desk, 'models/rigidsoft-1k-fast.safetensors')['ok']\n"
+            "assert not _policy(desk, '/etc/passwd')['ok']\n"
+            "assert 'torch' not in sys.modules, 'torch imported'\n")
+    out = subprocess.run([sys.executable, "-c", code], cwd=SHIPPED_ROOT, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+
+
+def test_model_dirs_setting_is_checked():
+    from controller.config import load_config
+    from adapters.core.errors import ConfigError
+
+    assert load_config(None, []).bus.model_dirs == ["models"]
+    with pytest.raises(ConfigError, match="bus.model_dirs"):
+        load_config(None, ["bus.model_dirs=3"])
 
 
 @pytest.mark.parametrize("text", ["tcp/127.0.0.1:7447", "tcp/[::1]:0", "udp/10.0.0.5:7447", "tcp/router.lan:7447",

@@ -81,3 +81,79 @@ def test_cli_refuses_a_bad_model_in_one_line_exit_2(tmp_path, saved, capsys):
     code = main(["run", "--config", str(cfg), "--set", "policy.type=sampling_cnn", "--trials", "1", "--log-level", "error"])
     err = capsys.readouterr().err.strip()
     assert code == 2 and "needs a model file" in err
+
+
+# ---------------------------------------------------------------- the torch-free check (bus commands)
+
+
+def test_check_model_file_accepts_a_saved_model_without_loading_it(saved):
+    from policies.fcn.checkpoint import check_model_file
+
+    _, path = saved
+    side = check_model_file(path)
+    assert side["architecture"] == "tiny"
+
+
+def _header(path):
+    import struct
+
+    raw = path.read_bytes()
+    (n,) = struct.unpack("<Q", raw[:8])
+    return json.loads(raw[8:8 + n]), raw[8 + n:]
+
+
+def _rewrite(path, header, data):
+    import struct
+
+    blob = json.dumps(header).encode()
+    path.write_bytes(struct.pack("<Q", len(blob)) + blob + data)
+
+
+@pytest.mark.parametrize("damage, needle", [
+    (lambda h, d: (h, d[:-4]), "data ends at"),                                     # truncated
+    (lambda h, d: ({**h, "__metadata__": {**h["__metadata__"], "architecture": "fast"}}, d), "architecture 'fast'"),
+    (lambda h, d: ({**h, "__metadata__": {"schema": "x/1"}}, d), "schema 'x/1'"),
+    (lambda h, d: ({k: ({**v, "dtype": "Q9"} if k != "__metadata__" else v) for k, v in h.items()}, d), "dtype 'Q9'"),
+    (lambda h, d: ({k: ({**v, "shape": [1]} if k != "__metadata__" else v) for k, v in h.items()}, d), "bytes for shape"),
+    (lambda h, d: ({"__metadata__": h["__metadata__"]}, d), "no tensors"),
+])
+def test_check_model_file_reads_the_safetensors_header(saved, damage, needle):
+    from policies.fcn.checkpoint import check_model_file
+
+    _, path = saved
+    header, data = damage(*_header(path))
+    _rewrite(path, header, data)
+    with pytest.raises(ModelFileError) as info:
+        check_model_file(path)
+    assert needle in str(info.value) and "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("blob", [b"", b"\x00" * 7, b"\xff" * 8 + b"{}", b"\x02\x00\x00\x00\x00\x00\x00\x00[]",
+                                  b"\x05\x00\x00\x00\x00\x00\x00\x00{\"a\":"])
+def test_check_model_file_refuses_garbage_weights(saved, blob):
+    from policies.fcn.checkpoint import check_model_file
+
+    _, path = saved
+    path.write_bytes(blob)
+    with pytest.raises(ModelFileError, match="not a safetensors weights file"):
+        check_model_file(path)
+
+
+def test_check_model_file_does_not_import_torch():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    code = ("import sys\nfrom policies.fcn.checkpoint import check_model_file\n"
+            "check_model_file('models/rigidsoft-1k-fast.safetensors')\n"
+            "import controller.commands\n"
+            "assert 'torch' not in sys.modules, 'torch imported'\n")
+    out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+
+
+def test_checkpoint_architectures_are_the_networks():
+    from policies.fcn import checkpoint, network
+
+    assert checkpoint.ARCHITECTURES == network.ARCHITECTURES

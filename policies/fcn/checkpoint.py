@@ -8,21 +8,35 @@ convention, the crop and input sizes, and where the weights came from (datasets 
 seed, validation metrics, code version). Loading refuses, in one line (ModelFileError, exit 2),
 a file that is not safetensors, a sidecar that is missing or of another schema, an unknown
 architecture, another angle convention, or weights that do not fit the architecture.
+
+`check_model_file` is the same verdict on the sidecar plus the safetensors header (tensor names,
+dtypes, shapes and offsets against the file's size), torch-free and without reading the weights:
+what a bus command checks before it accepts a model (importing this module does not import torch).
 """
 
 from __future__ import annotations
 
 import json
+import os
+import struct
 from pathlib import Path
-from typing import Any
-
-import torch
+from typing import TYPE_CHECKING, Any
 
 from adapters.core.errors import ModelFileError
 from policies import angles
-from policies.fcn.network import ARCHITECTURES, GraspFCN, build
+
+if TYPE_CHECKING:  # pragma: no cover
+    import torch
+
+    from policies.fcn.network import GraspFCN
 
 MODEL_SCHEMA = "graspcell.model/1"
+ARCHITECTURES = ("paper", "fast", "tiny")
+"""policies.fcn.network.ARCHITECTURES, here without torch (a test keeps the two equal)."""
+MAX_SIDECAR_BYTES = 1 << 20
+MAX_HEADER_BYTES = 16 << 20
+DTYPE_BYTES = {"BOOL": 1, "U8": 1, "I8": 1, "F8_E5M2": 1, "F8_E4M3": 1, "I16": 2, "U16": 2, "F16": 2,
+               "BF16": 2, "I32": 4, "U32": 4, "F32": 4, "I64": 8, "U64": 8, "F64": 8}
 
 
 def sidecar_path(weights: str | Path) -> Path:
@@ -86,10 +100,77 @@ def read_sidecar(path: str | Path) -> dict[str, Any]:
     return doc
 
 
+def check_model_file(path: str | Path) -> dict[str, Any]:
+    """The checked sidecar of the model at `path`, once its safetensors header has been read and
+    found consistent (ModelFileError, one line, otherwise). Torch-free; the weights are not read, so
+    the tensors' shapes against the architecture are left to `load_model`."""
+    path = Path(path)
+    side = sidecar_path(path)
+    if side.is_file() and side.stat().st_size > MAX_SIDECAR_BYTES:
+        raise ModelFileError(f"{side}: not a JSON sidecar (over {MAX_SIDECAR_BYTES} bytes)")
+    doc = read_sidecar(path)
+
+    def bad(why: str) -> ModelFileError:
+        return ModelFileError(f"{path}: not a safetensors weights file ({why})")
+
+    try:
+        with open(path, "rb") as f:
+            size = os.fstat(f.fileno()).st_size
+            head = f.read(8)
+            if len(head) < 8:
+                raise bad("shorter than its 8-byte header length")
+            (n,) = struct.unpack("<Q", head)
+            if n < 2 or n > MAX_HEADER_BYTES or 8 + n > size:
+                raise bad(f"header length {n} does not fit a file of {size} bytes")
+            blob = f.read(n)
+    except OSError as exc:
+        raise bad(type(exc).__name__) from None
+    try:
+        header = json.loads(blob.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError):
+        raise bad("header is not JSON") from None
+    if not isinstance(header, dict):
+        raise bad("header is not a JSON object")
+    meta = header.pop("__metadata__", None) or {}
+    if not isinstance(meta, dict):
+        raise bad("__metadata__ is not an object")
+    if meta.get("schema") != MODEL_SCHEMA:
+        raise ModelFileError(f"{path}: weights of schema {meta.get('schema')!r}, expected {MODEL_SCHEMA!r}")
+    if meta.get("architecture") != doc["architecture"]:
+        raise ModelFileError(f"{path}: weights of architecture {meta.get('architecture')!r}, "
+                             f"the sidecar says {doc['architecture']!r}")
+    if not header:
+        raise bad("no tensors")
+    data = size - 8 - n
+    end = 0
+    for name, t in header.items():
+        if not isinstance(t, dict):
+            raise bad(f"tensor {name[:40]!r} is not described")
+        dtype, shape, offsets = t.get("dtype"), t.get("shape"), t.get("data_offsets")
+        if dtype not in DTYPE_BYTES:
+            raise bad(f"tensor {name[:40]!r} has dtype {str(dtype)[:20]!r}")
+        if not (isinstance(shape, list) and all(type(d) is int and d >= 0 for d in shape)):
+            raise bad(f"tensor {name[:40]!r} has no valid shape")
+        if not (isinstance(offsets, list) and len(offsets) == 2 and all(type(o) is int for o in offsets)
+                and 0 <= offsets[0] <= offsets[1]):
+            raise bad(f"tensor {name[:40]!r} has no valid data_offsets")
+        count = DTYPE_BYTES[dtype]
+        for d in shape:
+            count *= d
+        if offsets[1] - offsets[0] != count:
+            raise bad(f"tensor {name[:40]!r} holds {offsets[1] - offsets[0]} bytes for shape {shape} of {dtype}")
+        end = max(end, offsets[1])
+    if end != data:
+        raise bad(f"data ends at byte {end} of the tensors, the file holds {data}")
+    return doc
+
+
 def load_model(path: str | Path) -> tuple[GraspFCN, dict[str, Any]]:
     """The network (eval mode) and its sidecar."""
     from safetensors import SafetensorError
     from safetensors.torch import load_file
+
+    from policies.fcn.network import build
 
     path = Path(path)
     doc = read_sidecar(path)
