@@ -9,7 +9,9 @@ Crash safety: every finished attempt is appended to the journal and fsynced befo
 begins, so a SIGKILL loses at most the attempt in flight. Every `shard_rows` attempts (or `shard_age_s`
 seconds) the journal becomes a shard: written to a temporary file, fsynced, renamed into place, then
 `info.json` is replaced the same way and the journal dropped. Opening a dataset for writing (`--resume`)
-first moves whatever the journal holds into a shard, skipping attempts a shard already has.
+first checks it (policies/dataset.check_structure, the check every verb runs: one that does not pass
+is refused), then moves every valid row the journal holds into a shard, skipping attempts a shard
+already has. A shard is never written over: the rename is a hard link that fails on an existing name.
 """
 
 from __future__ import annotations
@@ -28,8 +30,8 @@ import pyarrow.parquet as pq
 
 from adapters.core.errors import DatasetError, DatasetWriteError
 from policies.dataset import (  # noqa: F401  (COLUMNS, iter_rows: re-exported)
-    COLUMNS, FORMAT, INFO, JOURNAL, SCHEMA, SHARDS, iter_rows, read_info, read_journal, read_shard, row_to_json,
-    shard_paths,
+    COLUMNS, FORMAT, INFO, JOURNAL, SCHEMA, SHARDS, check_structure, iter_rows, read_info, read_journal,
+    row_to_json, shard_paths,
 )
 
 
@@ -170,30 +172,36 @@ class DatasetWriter:
         if self._broken is not None:
             raise DatasetWriteError(self._broken)
         if self._pending:
-            rows, self._pending = self._pending, []
+            rows = self._pending   # still pending until the shard is in place (_commit_shard lets them go)
             self._guard(lambda: self._commit_shard(rows))
         else:
             self._guard(self._write_info)
 
     # ------------------------------------------------------------ internals
     def _load_existing(self) -> None:
-        info = read_info(self.root)
+        # the one structural check every verb runs: a dataset that does not pass it is not continued
+        try:
+            structure = check_structure(self.root)
+        except DatasetError as exc:
+            raise DatasetError(f"{exc}; --resume continues only a dataset that `graspcell dataset validate` "
+                               "accepts") from None
+        info = structure.info
         for key, mine in (("gripper", self.gripper), ("objects", self.objects)):
             if info[key] != mine:
                 raise DatasetError(f"--resume {self.root}: the dataset's {key} is {info[key]!r}, this collection's "
                                    f"is {mine!r}; collect into another directory")
         self.info = info
         self.info.setdefault("sessions", [])
-        seen: set[int] = set()
-        for path in shard_paths(self.root):
-            table = read_shard(path, ["attempt", "label"])
-            seen.update(table.column("attempt").to_pylist())
-            self.counts.attempts += table.num_rows
-            self.counts.successes += sum(table.column("label").to_pylist())
-            self.counts.shards += 1
+        seen = structure.attempt_ids
+        self.counts.attempts, self.counts.successes = structure.attempts, structure.successes
+        self.counts.shards = len(structure.shards)
         self.counts.next_attempt = max(seen) + 1 if seen else 0
         # a crash after a shard's rename but before the journal was dropped leaves rows in both
-        left = [r for r in read_journal(self.root) if r["attempt"] not in seen]
+        left = []
+        for row in read_journal(self.root):   # every valid row; a damaged line is left out with a warning
+            if row["attempt"] not in seen:
+                seen.add(row["attempt"])
+                left.append(row)
         if left:
             self.counts.next_attempt = max(self.counts.next_attempt, max(r["attempt"] for r in left) + 1)
             self._guard(lambda: self._commit_shard(left))
@@ -215,8 +223,26 @@ class DatasetWriter:
         table = pa.Table.from_pylist(rows, schema=SCHEMA)
         pq.write_table(table, tmp)
         _fsync_path(tmp)
-        os.replace(tmp, final)
+        # never over an existing shard: link fails when `final` exists (os.replace would not)
+        try:
+            os.link(tmp, final)
+            tmp.unlink()
+        except FileExistsError:
+            tmp.unlink(missing_ok=True)
+            self._broken = (f"{final}: exists already, so the writer's count of shards ({index}) is wrong; "
+                            f"nothing was written over it and the rows stay in {self.root / JOURNAL}")
+            raise DatasetError(self._broken) from None
+        except OSError as exc:
+            if exc.errno not in (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EMLINK, errno.EXDEV):
+                raise
+            if final.exists():   # a file system without hard links: check, then rename
+                tmp.unlink(missing_ok=True)
+                self._broken = f"{final}: exists already; nothing was written over it"
+                raise DatasetError(self._broken) from None
+            os.replace(tmp, final)
         _fsync_path(final.parent)
+        if rows is self._pending:
+            self._pending = []
         self.counts.shards += 1
         self.counts.attempts += len(rows)
         self.counts.successes += sum(1 for r in rows if r["label"])

@@ -17,13 +17,12 @@ from typing import Any
 
 import cv2
 import numpy as np
-import pyarrow.parquet as pq
 
 from adapters.core.errors import DatasetError
 from adapters.core.values import Outcome
 from controller.metrics import wilson
-from policies.dataset import (
-    BATCH_ROWS, FORMAT, JOURNAL, SCHEMA, decode_crop, iter_batches, read_info, read_journal, shard_paths,
+from policies.dataset import (  # noqa: F401  (decode_crop: re-exported)
+    JOURNAL, SCHEMA, check_structure, decode_crop, iter_batches, read_journal, shard_batches,
 )
 
 OUTCOMES = frozenset(o.value for o in Outcome)
@@ -40,37 +39,20 @@ class Report:
 
 
 def validate(root: str | Path) -> Report:
-    """Schema, counts, crops that decode to their size, unique attempt ids; DatasetError at the first problem."""
+    """The structural check every verb runs (policies/dataset.check_structure), then row by row: outcomes,
+    labels, finite numbers, angles, crops that decode to their size, truth JSON; DatasetError at the first
+    problem."""
     root = Path(root)
-    info = read_info(root)
-    report = Report()
+    structure = check_structure(root)
+    report = Report(notes=list(structure.notes))
     seen: set[int] = set()
-    before_last = {"attempts": 0, "successes": 0, "shards": 0}
-    paths = shard_paths(root)
-    for index, path in enumerate(paths):
-        if path.name != f"part-{index:05d}.parquet":
-            raise DatasetError(f"{path}: shards must be numbered from part-00000 without gaps; expected part-{index:05d}")
-        try:
-            shard = pq.ParquetFile(path)
-        except Exception as exc:  # noqa: BLE001 - pyarrow raises several kinds for a damaged file
-            raise DatasetError(f"{path}: not a readable Parquet file: {exc}") from None
-        if not shard.schema_arrow.equals(SCHEMA):
-            raise DatasetError(f"{path}: schema differs from {FORMAT}: {_schema_diff(shard.schema_arrow)}")
-        before_last = {"attempts": report.attempts, "successes": report.successes, "shards": report.shards}
-        for batch in shard.iter_batches(batch_size=BATCH_ROWS):
+    for path in structure.shards:
+        for batch in shard_batches(path):
             for row in batch.to_pylist():
                 _check_row(row, path, seen)
                 report.attempts += 1
                 report.successes += bool(row["label"])
         report.shards += 1
-    counts = info["counts"]
-    found = {"attempts": report.attempts, "successes": report.successes, "shards": report.shards}
-    if counts == before_last and report.shards:
-        # killed between the last shard's rename and info.json's update: the shard is whole and valid
-        report.notes.append(f"info.json does not count the last shard yet (an interrupted collection); "
-                            f"`graspcell collect --resume --out {root}` updates it")
-    elif counts != found:
-        raise DatasetError(f"{root}/info.json: counts {counts} but the shards hold {found}")
     pending = read_journal(root)
     if pending:
         report.notes.append(f"{len(pending)} finished attempts wait in {JOURNAL} (left by an interrupted collection); "
@@ -104,30 +86,20 @@ def _check_row(row: dict[str, Any], path: Path, seen: set[int]) -> None:
         raise DatasetError(f"{where}: truth is not JSON text") from None
 
 
-def _schema_diff(schema) -> str:
-    want = {f.name: f.type for f in SCHEMA}
-    got = {f.name: f.type for f in schema}
-    missing = [n for n in want if n not in got]
-    extra = [n for n in got if n not in want]
-    wrong = [f"{n} is {got[n]} not {want[n]}" for n in want if n in got and got[n] != want[n]]
-    parts = ([f"missing {', '.join(missing)}"] if missing else []) + ([f"unexpected {', '.join(extra)}"] if extra else [])
-    return "; ".join(parts + wrong) or "column order differs"
-
-
 # ---------------------------------------------------------------- info
 
 
 def describe(root: str | Path, sheet: str | Path | None = None, sheet_cells: int = 48) -> dict[str, Any]:
     """Counts, success rate (95% Wilson) per gripper and object set, outcomes; writes a contact sheet PNG."""
     root = Path(root)
-    info = read_info(root)
+    info = check_structure(root).info
     groups: dict[tuple[str, str], list[int]] = defaultdict(lambda: [0, 0])
     outcomes: dict[str, int] = defaultdict(int)
     total = info["counts"]["attempts"]
     stride = max(1, math.ceil(total / sheet_cells))
     samples: list[tuple[np.ndarray, bool]] = []
     index = 0
-    for batch in iter_batches(root):
+    for batch in iter_batches(root, [c for c in SCHEMA.names if c != "truth"]):
         for row in batch.to_pylist():
             g = groups[(row["gripper"], row["objects"])]
             g[0] += 1

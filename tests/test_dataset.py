@@ -171,6 +171,9 @@ def test_validate_reports_the_first_problem(tmp_path, damage, message, capsys):
     rows = [dict(make_row(i), attempt=i) for i in range(3)]
     damage(rows)
     write_shard(root, rows)
+    info = json.loads((root / "info.json").read_text())   # counts that match: the rows' damage is the problem
+    info["counts"] = {"attempts": len(rows), "successes": sum(bool(r["label"]) for r in rows), "shards": 1}
+    (root / "info.json").write_text(json.dumps(info))
     with pytest.raises(DatasetError, match=message):
         validate(root)
     assert main(["dataset", "validate", str(root)]) == 2

@@ -27,7 +27,7 @@ import numpy as np
 
 from adapters.core.errors import DatasetError
 from policies import angles
-from policies.dataset import INFO, decode_crop, read_info, read_shard, shard_batches, shard_paths
+from policies.dataset import INFO, check_structure, decode_crop, read_shard, shard_batches
 
 READ_COLUMNS = ["attempt", "angle", "label", "crop_png"]
 INDEX_COLUMNS = ["attempt", "label", "crop_px"]
@@ -72,8 +72,10 @@ class Source:
 
     @classmethod
     def open(cls, path: Path, fraction: float) -> "Source":
-        info = read_info(path)   # the directory, info.json's format version, keys and counts
-        shards = shard_paths(path)
+        # the one structural check every verb runs: info.json's keys and types, contiguous shards with
+        # the schema's columns, unique attempt ids, counts that match
+        structure = check_structure(path)
+        info, shards = structure.info, structure.shards
         if not shards:
             raise DatasetError(f"{path}: no shards/part-*.parquet; the dataset holds no attempts")
         crop = info.get("crop_px")
@@ -157,8 +159,8 @@ class DataMix:
             "code_version": s.info.get("code_version"), **s.counts,
         } for s in self.sources]
 
-    def samples(self, split: str, rng: np.random.Generator | None) -> Iterator[tuple[bytes, float, bool]]:
-        """(png, angle, label) of the split, shard by shard; shuffled shard order when `rng`."""
+    def samples(self, split: str, rng: np.random.Generator | None) -> Iterator[tuple[bytes, float, bool, tuple]]:
+        """(png, angle, label, (shard, attempt)) of the split, shard by shard; shuffled shard order when `rng`."""
         want_val = split == "val"
         order = [(i, shard) for i, s in enumerate(self.sources) for shard in s.shards]
         if rng is not None:
@@ -174,7 +176,7 @@ class DataMix:
                 lab = batch.column(2).to_numpy(zero_copy_only=False)
                 png = batch.column(3)
                 for j in keep:
-                    yield png[j].as_py(), float(ang[j]), bool(lab[j])
+                    yield png[j].as_py(), float(ang[j]), bool(lab[j]), (shard, int(attempt[j]))
 
     def batches(self, split: str, *, epoch: int, batch_size: int, input_px: int, augment: bool,
                 ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -189,7 +191,7 @@ class DataMix:
         if train:
             stream = _shuffled(stream, SHUFFLE_BUFFER, rng)
         aug_rng = np.random.default_rng([self.seed, epoch, 1]) if augment else None
-        chunk: list[tuple[bytes, float, bool]] = []
+        chunk: list[tuple] = []
         for item in stream:
             chunk.append(item)
             if len(chunk) == batch_size:
@@ -231,15 +233,19 @@ def rotate_crop(img: np.ndarray, steps: int) -> np.ndarray:
     return cv2.warpAffine(img, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
 
 
-def make_batch(chunk: list[tuple[bytes, float, bool]], input_px: int, rng: np.random.Generator | None):
+def make_batch(chunk: list[tuple], input_px: int, rng: np.random.Generator | None):
+    """Items are (png, angle, label) or (png, angle, label, (shard path, attempt id)), as `samples` yields."""
     n = len(chunk)
     images = np.empty((n, input_px, input_px, 3), dtype=np.uint8)
     bins = np.empty(n, dtype=np.int64)
     labels = np.empty(n, dtype=np.float32)
-    for i, (png, angle, label) in enumerate(chunk):
+    for i, item in enumerate(chunk):
+        png, angle, label = item[:3]
         crop = decode_crop(png)
         if crop is None:
-            raise DatasetError("crop_png: a crop is not a decodable PNG")
+            where = f"{item[3][0]}: attempt {item[3][1]}: " if len(item) > 3 else ""
+            raise DatasetError(f"{where}crop_png is not a decodable PNG; `graspcell dataset validate` "
+                               "checks every crop")
         img = resize_to(crop, input_px)
         k = angles.angle_to_bin(angle)
         if rng is not None:
