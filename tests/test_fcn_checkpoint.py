@@ -157,3 +157,87 @@ def test_checkpoint_architectures_are_the_networks():
     from policies.fcn import checkpoint, network
 
     assert checkpoint.ARCHITECTURES == network.ARCHITECTURES
+
+
+# ---------------------------------------------------------------- damaged weights, mistyped sidecar fields (issue 13 item 5)
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), float("-inf")])
+def test_non_finite_weights_are_refused_naming_the_file_and_tensor(tmp_path, value):
+    torch.manual_seed(0)
+    net = build("tiny").eval()
+    key = next(k for k, v in net.state_dict().items() if v.is_floating_point())
+    with torch.no_grad():
+        net.state_dict()[key].view(-1)[0] = value
+    path = save_model(net, tmp_path / "m", make_sidecar(net, crop_px=160))
+    with pytest.raises(ModelFileError) as info:
+        load_model(path)
+    msg = str(info.value)
+    assert str(path) in msg and key in msg and ("NaN" in msg or "infinite" in msg) and "\n" not in msg
+
+
+@pytest.mark.parametrize("field, value, needle", [
+    ("image_width", "1280", "input.image_width must be an integer"),
+    ("image_width", 1280.0, "input.image_width must be an integer"),
+    ("image_width", 0, "input.image_width must be an integer in [16,"),
+    ("image_width", True, "input.image_width must be an integer"),
+    ("crop_px", 10**9, "input.crop_px must be an integer in [16,"),
+    ("crop_px", True, "input.crop_px must be an integer"),
+    ("input_px", "80", "input.input_px must be an integer"),
+    ("stride_px", [4], "input.stride_px must be an integer"),
+    ("input_px", 81, "input.input_px is 81, a 'tiny' model has"),
+])
+def test_mistyped_input_fields_are_refused_at_load(saved, field, value, needle):
+    from policies.fcn.checkpoint import check_model_file
+
+    _, path = saved
+    doc = json.loads(path.with_suffix(".json").read_text())
+    doc["input"][field] = value
+    path.with_suffix(".json").write_text(json.dumps(doc))
+    with pytest.raises(ModelFileError) as info:
+        load_model(path)
+    msg = str(info.value)
+    assert needle in msg and str(path.with_suffix(".json")) in msg and "\n" not in msg
+    if "is 81" not in needle:   # the architecture's own sizes need the network (load_model only)
+        with pytest.raises(ModelFileError, match="must be an integer"):
+            check_model_file(path)
+
+
+@pytest.mark.parametrize("changes, needle", [
+    ({"angle_bins": [18]}, "angle_bins must be an object"),
+    ({"angle_bins": {"count": 18.0, "convention": None}}, "angle bins"),
+    ({"input": "160"}, "input must be an object"),
+    ({"input": None}, "input must be an object"),
+    ({"architecture": ["tiny"]}, "architecture ['tiny']"),
+])
+def test_wrongly_shaped_sidecar_sections_are_one_line(saved, changes, needle):
+    from policies.fcn.checkpoint import check_model_file
+
+    _, path = saved
+    _edit(path, **changes)
+    for check in (load_model, check_model_file):
+        with pytest.raises(ModelFileError) as info:
+            check(path)
+        assert needle in str(info.value) and "\n" not in str(info.value)
+
+
+def test_a_deeply_nested_sidecar_is_one_line(saved):
+    _, path = saved
+    path.with_suffix(".json").write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(ModelFileError, match="not a JSON sidecar"):
+        read_sidecar(path)
+
+
+def test_a_model_with_a_mistyped_width_no_longer_loads_then_fails_every_plan(tmp_path, saved):
+    """Before: a string image_width loaded, then every plan raised TypeError in FcnPolicy._fit."""
+    from adapters.core.config import CellContext, CameraConfig
+    from policies.fcn.config import FcnPolicyConfig
+    from policies.fcn.policy import FcnPolicy
+
+    _, path = saved
+    doc = json.loads(path.with_suffix(".json").read_text())
+    doc["input"]["image_width"] = "1280"
+    path.with_suffix(".json").write_text(json.dumps(doc))
+    policy = FcnPolicy(FcnPolicyConfig(type="fcn", model=str(path)), CellContext(seed=0, camera=CameraConfig()))
+    with pytest.raises(ModelFileError, match="input.image_width"):
+        policy.load()

@@ -7,7 +7,9 @@ The sidecar says everything needed to use the weights correctly: the architectur
 convention, the crop and input sizes, and where the weights came from (datasets with fractions,
 seed, validation metrics, code version). Loading refuses, in one line (ModelFileError, exit 2),
 a file that is not safetensors, a sidecar that is missing or of another schema, an unknown
-architecture, another angle convention, or weights that do not fit the architecture.
+architecture, another angle convention, a sidecar field the loader or the policy reads that is
+missing or of the wrong type or range (`check_sidecar`: input.crop_px, input.image_width, ...),
+weights that do not fit the architecture, or weights holding NaN or infinite values (naming the tensor).
 
 `check_model_file` is the same verdict on the sidecar plus the safetensors header (tensor names,
 dtypes, shapes and offsets against the file's size), torch-free and without reading the weights:
@@ -35,6 +37,8 @@ ARCHITECTURES = ("paper", "fast", "tiny")
 """policies.fcn.network.ARCHITECTURES, here without torch (a test keeps the two equal)."""
 MAX_SIDECAR_BYTES = 1 << 20
 MAX_HEADER_BYTES = 16 << 20
+MAX_PX = 1 << 14
+"""The largest crop, frame width, input or stride in pixels a sidecar may give."""
 DTYPE_BYTES = {"BOOL": 1, "U8": 1, "I8": 1, "F8_E5M2": 1, "F8_E4M3": 1, "I16": 2, "U16": 2, "F16": 2,
                "BF16": 2, "I32": 4, "U32": 4, "F32": 4, "I64": 8, "U64": 8, "F64": 8}
 
@@ -81,22 +85,51 @@ def read_sidecar(path: str | Path) -> dict[str, Any]:
         raise ModelFileError(f"{path}: no such model file; train one with `graspcell train`")
     if not side.is_file():
         raise ModelFileError(f"{path}: no sidecar {side.name} beside it; a model is MODEL.safetensors + MODEL.json")
+    if side.stat().st_size > MAX_SIDECAR_BYTES:
+        raise ModelFileError(f"{side}: not a JSON sidecar (over {MAX_SIDECAR_BYTES} bytes)")
     try:
         doc = json.loads(side.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
         raise ModelFileError(f"{side}: not a JSON sidecar ({exc.__class__.__name__})") from None
+    check_sidecar(doc, side)
+    return doc
+
+
+def _shown(value: Any) -> str:
+    """`value` for a one-line message: its repr, cut to 60 characters."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _field(doc: dict[str, Any], side: Path, key: str, lo: int, hi: int, *, required: bool) -> None:
+    value = doc["input"].get(key)
+    if value is None and not required:
+        return
+    if type(value) is not int or not lo <= value <= hi:
+        raise ModelFileError(f"{side}: input.{key} must be an integer in [{lo}, {hi}] (got {_shown(value)})")
+
+
+def check_sidecar(doc: Any, side: str | Path) -> dict[str, Any]:
+    """`doc` when it is a sidecar this code can use: every field the loader and the policy read, with
+    its type and range; ModelFileError, one line naming `side` and the field, otherwise."""
+    side = Path(side)
     if not isinstance(doc, dict) or doc.get("schema") != MODEL_SCHEMA:
         got = doc.get("schema") if isinstance(doc, dict) else type(doc).__name__
-        raise ModelFileError(f"{side}: schema {got!r}, expected {MODEL_SCHEMA!r}")
+        raise ModelFileError(f"{side}: schema {_shown(got)}, expected {MODEL_SCHEMA!r}")
     arch = doc.get("architecture")
-    if arch not in ARCHITECTURES:
-        raise ModelFileError(f"{side}: architecture {arch!r}; known: {', '.join(ARCHITECTURES)}")
-    bins = doc.get("angle_bins") or {}
-    if bins.get("count") != angles.N_BINS or bins.get("convention") != angles.CONVENTION:
-        raise ModelFileError(f"{side}: angle bins {bins.get('convention')!r} are not this code's {angles.CONVENTION!r}")
-    crop = (doc.get("input") or {}).get("crop_px")
-    if not isinstance(crop, int) or crop < 16:
-        raise ModelFileError(f"{side}: input.crop_px must be an integer >= 16 (got {crop!r})")
+    if not isinstance(arch, str) or arch not in ARCHITECTURES:
+        raise ModelFileError(f"{side}: architecture {_shown(arch)}; known: {', '.join(ARCHITECTURES)}")
+    bins = doc.get("angle_bins")
+    if not isinstance(bins, dict):
+        raise ModelFileError(f"{side}: angle_bins must be an object {{count, convention}} (got {_shown(bins)})")
+    if type(bins.get("count")) is not int or bins["count"] != angles.N_BINS or bins.get("convention") != angles.CONVENTION:
+        raise ModelFileError(f"{side}: angle bins {_shown(bins.get('convention'))} are not this code's {angles.CONVENTION!r}")
+    if not isinstance(doc.get("input"), dict):
+        raise ModelFileError(f"{side}: input must be an object {{crop_px, image_width, ...}} (got {_shown(doc.get('input'))})")
+    _field(doc, side, "crop_px", 16, MAX_PX, required=True)
+    _field(doc, side, "image_width", 16, MAX_PX, required=False)   # null: frames of the training width unknown
+    _field(doc, side, "input_px", 1, MAX_PX, required=False)
+    _field(doc, side, "stride_px", 1, MAX_PX, required=False)
     return doc
 
 
@@ -105,9 +138,6 @@ def check_model_file(path: str | Path) -> dict[str, Any]:
     found consistent (ModelFileError, one line, otherwise). Torch-free; the weights are not read, so
     the tensors' shapes against the architecture are left to `load_model`."""
     path = Path(path)
-    side = sidecar_path(path)
-    if side.is_file() and side.stat().st_size > MAX_SIDECAR_BYTES:
-        raise ModelFileError(f"{side}: not a JSON sidecar (over {MAX_SIDECAR_BYTES} bytes)")
     doc = read_sidecar(path)
 
     def bad(why: str) -> ModelFileError:
@@ -167,6 +197,7 @@ def check_model_file(path: str | Path) -> dict[str, Any]:
 
 def load_model(path: str | Path) -> tuple[GraspFCN, dict[str, Any]]:
     """The network (eval mode) and its sidecar."""
+    import torch
     from safetensors import SafetensorError
     from safetensors.torch import load_file
 
@@ -188,6 +219,18 @@ def load_model(path: str | Path) -> tuple[GraspFCN, dict[str, Any]]:
     extra = sorted(set(state) - set(own))
     if extra:
         raise ModelFileError(f"{path}: unexpected tensor {extra[0]}; not a '{doc['architecture']}' model")
+    for key in own:
+        tensor = state[key]
+        if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+            bad = "NaN" if bool(torch.isnan(tensor).any()) else "infinite"
+            raise ModelFileError(f"{path}: tensor {key} holds {bad} values; the weights are damaged "
+                                 "(or training diverged): retrain or restore the file")
+    side = sidecar_path(path)
+    for key in ("input_px", "stride_px"):
+        recorded = doc["input"].get(key)
+        if recorded is not None and recorded != getattr(net, key):
+            raise ModelFileError(f"{side}: input.{key} is {recorded}, a '{doc['architecture']}' model has "
+                                 f"{getattr(net, key)}")
     net.load_state_dict(state)
     net.eval()
     return net, doc
