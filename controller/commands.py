@@ -112,7 +112,7 @@ def check_model(cfg: Config, model: str) -> Path:
         inside = False
     if not inside:
         where = ", ".join(str(d) for d in dirs) or "none"
-        raise CommandError(f"policy: model '{model[:200]}' not found in the cell's model directories "
+        raise CommandError(f"policy: model '{_shown(model, 200)}' not found in the cell's model directories "
                            f"({where}; set [bus] model_dirs)")
     from policies.fcn.checkpoint import check_model_file
 
@@ -266,6 +266,11 @@ def nesting_depth(data: bytes, limit: int = MAX_DEPTH) -> int:
     return deepest
 
 
+def _shown(text: Any, limit: int = 40) -> str:
+    """A client's string for a one-line reply: cut to `limit` characters, control characters escaped."""
+    return repr(str(text)[:limit])[1:-1]
+
+
 class _DuplicateKey(ValueError):
     pass
 
@@ -303,7 +308,7 @@ def parse_command(payload: bytes | str | None) -> Request:
     try:
         body = json.loads(text, object_pairs_hook=_unique_keys)
     except _DuplicateKey as exc:
-        raise CommandError(f"duplicate key '{str(exc)[:40]}' in payload; give each key once") from None
+        raise CommandError(f"duplicate key '{_shown(exc)}' in payload; give each key once") from None
     except json.JSONDecodeError as exc:
         raise CommandError(f"payload is not JSON: {exc.msg} at char {exc.pos}") from None
     except (ValueError, RecursionError) as exc:   # e.g. an integer past Python's digit limit
@@ -314,7 +319,7 @@ def parse_command(payload: bytes | str | None) -> Request:
     if not isinstance(kind, str):
         raise CommandError(f"'command' must be a string, one of: {', '.join(COMMANDS)}")
     if kind not in COMMANDS:
-        raise CommandError(f"unknown command '{kind[:40]}'; known: {', '.join(COMMANDS)}")
+        raise CommandError(f"unknown command '{_shown(kind)}'; known: {', '.join(COMMANDS)}")
     args = body.get("args", {})
     if args is None:
         args = {}
@@ -324,7 +329,7 @@ def parse_command(payload: bytes | str | None) -> Request:
     unknown = sorted(set(args) - set(required) - set(optional))
     if unknown:
         allowed = ", ".join(required + optional) or "none"
-        raise CommandError(f"{kind}: unknown argument(s) {', '.join(unknown)}; allowed: {allowed}")
+        raise CommandError(f"{kind}: unknown argument(s) {', '.join(_shown(u) for u in unknown)}; allowed: {allowed}")
     for name in required:
         if name not in args:
             raise CommandError(f"{kind}: missing argument '{name}'")

@@ -140,9 +140,17 @@ def read_toml(path: Path) -> dict[str, Any]:
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such config file") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+        raise ConfigError(f"{path}: not valid TOML: {_shown(exc)}") from None
+    except RecursionError:   # tomllib recurses per nested array or inline table
+        raise ConfigError(f"{path}: not valid TOML: values nested too deep") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: cannot read: {exc}") from None
+
+
+def _shown(text: Any) -> str:
+    """A user's key or `--set` text for a one-line message: control characters (newlines) escaped."""
+    text = str(text)
+    return text if text.isprintable() else repr(text)[1:-1]
 
 
 def parse_override(text: str) -> tuple[str, Any]:
@@ -150,11 +158,13 @@ def parse_override(text: str) -> tuple[str, Any]:
     key, sep, value = text.partition("=")
     key = key.strip()
     if not sep or not key or any(not part for part in key.split(".")) or "." not in key:
-        raise ConfigError(f"--set {text}: expected section.key=value, e.g. --set task.attempts=20")
+        raise ConfigError(f"--set {_shown(text)}: expected section.key=value, e.g. --set task.attempts=20")
     try:
         return key, tomllib.loads(f"v = {value.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         return key, value.strip()
+    except RecursionError:   # tomllib recurses per nested array or inline table
+        raise ConfigError(f"--set {_shown(text)[:80]}: value nested too deep") from None
 
 
 def set_dotted(raw: dict[str, Any], key: str, value: Any, origin: str) -> None:
@@ -163,7 +173,7 @@ def set_dotted(raw: dict[str, Any], key: str, value: Any, origin: str) -> None:
     for part in parts[:-1]:
         child = node.setdefault(part, {})
         if not isinstance(child, dict):
-            raise ConfigError(f"--set {origin}: '{part}' is a value, not a section")
+            raise ConfigError(f"--set {_shown(origin)}: '{_shown(part)}' is a value, not a section")
         node = child
     node[parts[-1]] = value
 
@@ -173,9 +183,9 @@ def build_config(raw: dict[str, Any], source: str, overridden: dict[str, str] | 
     known = list(STATIC_SECTIONS) + list(ADAPTER_SECTIONS)
     for name, value in raw.items():
         if name not in known:
-            raise ConfigError(_where(source, overridden, name) + f"{name}: unknown section; allowed: {', '.join(known)}")
+            raise ConfigError(_where(source, overridden, name) + f"{_shown(name)}: unknown section; allowed: {', '.join(known)}")
         if not isinstance(value, dict):
-            raise ConfigError(_where(source, overridden, name) + f"{name}: must be a table [{name}], got {type(value).__name__}")
+            raise ConfigError(_where(source, overridden, name) + f"{_shown(name)}: must be a table [{_shown(name)}], got {type(value).__name__}")
     sections: dict[str, Any] = {}
     for name, model in STATIC_SECTIONS.items():
         sections[name] = _validate(model, raw.get(name, {}), name, source, overridden)
@@ -203,14 +213,14 @@ def _describe(exc: ValidationError, model: type[BaseModel], section: str, source
               overridden: dict[str, str]) -> str:
     err = exc.errors(include_url=False)[0]
     loc = [str(p) for p in err["loc"]]
-    key = ".".join([section, *loc])
+    key = _shown(".".join([section, *loc]))
     where = _where(source, overridden, key)
     if err["type"] == "extra_forbidden":
         allowed = _allowed_keys(model, loc[:-1])
         return f"{where}{key}: unknown key; allowed: {', '.join(allowed)}"
     got = err.get("input")
     got_text = f" (got {got!r})" if not isinstance(got, dict) and got is not None else ""
-    return f"{where}{key}: {err['msg'].rstrip('.')}{got_text}"
+    return f"{where}{key}: {_shown(err['msg'].rstrip('.'))}{got_text}"
 
 
 def _allowed_keys(model: type[BaseModel], path: list[str]) -> list[str]:
@@ -227,7 +237,7 @@ def _allowed_keys(model: type[BaseModel], path: list[str]) -> list[str]:
 def _where(source: str, overridden: dict[str, str], key: str) -> str:
     for okey, text in overridden.items():
         if key == okey or key.startswith(okey + ".") or okey.startswith(key + "."):
-            return f"--set {text}: "
+            return f"--set {_shown(text)}: "
     return f"{source}: "
 
 

@@ -73,8 +73,11 @@ def read_info(root: str | Path) -> dict[str, Any]:
         info = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise DatasetError(f"{path}: missing; {root} is not a graspcell dataset") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise DatasetError(f"{path}: not readable JSON: {exc}") from None
+    except (OSError, ValueError) as exc:   # ValueError: JSONDecodeError, UnicodeDecodeError, an int too long
+        reason = (str(exc).splitlines() or [exc.__class__.__name__])[0][:100]
+        raise DatasetError(f"{path}: not readable JSON: {reason}") from None
+    except RecursionError:
+        raise DatasetError(f"{path}: not readable JSON: nested too deep") from None
     if not isinstance(info, dict):
         raise DatasetError(f"{path}: must hold a JSON object")
     fmt = info.get("format")
@@ -242,7 +245,7 @@ def read_journal(root: str | Path, warn: bool = True) -> list[dict[str, Any]]:
             continue
         try:
             rows.append(row_from_json(json.loads(line)))
-        except (ValueError, KeyError, TypeError, AttributeError) as exc:
+        except (ValueError, KeyError, TypeError, AttributeError, RecursionError) as exc:
             if warn:
                 torn = number == len(lines) and not text.endswith(b"\n")
                 log.warning(f"{path}: line {number} is not a journal row, left out"
@@ -266,6 +269,12 @@ def row_from_json(obj: dict[str, Any]) -> dict[str, Any]:
         value, kinds = row[f.name], _PY_TYPES[str(f.type)]
         if value is not None and (not isinstance(value, kinds) or isinstance(value, bool) != (kinds == (bool,))):
             raise ValueError(f"{f.name} is not of type {f.type}")
+        if isinstance(value, int) and not isinstance(value, bool):   # what the shard's column can hold
+            bits = 32 if str(f.type) == "int32" else 64
+            if not -(1 << (bits - 1)) <= value < 1 << (bits - 1):
+                raise ValueError(f"{f.name} is out of the range of {'int32' if bits == 32 else 'int64'}")
+        if isinstance(value, str):
+            value.encode("utf-8")   # UnicodeEncodeError (a ValueError) for a lone surrogate
     row["crop_png"] = base64.b64decode(obj["crop_png"])
     return row
 
