@@ -102,7 +102,20 @@ def _run(args: argparse.Namespace) -> int:
     if args.trials is not None and args.trials < 1:
         raise BadInput(f"--trials {args.trials}: must be at least 1")
     cfg = resolve_config(args, {"task.objects": args.objects, "task.attempts": args.attempts})
-    run_job(cfg, trials=args.trials, forever=args.forever, out=args.out)
+    # the handlers stay installed to the process's end: a second signal after the run's results are
+    # written is counted (exit 130), then ignored while the process exits, never the default SIGTERM
+    # death (143) in the middle of exiting
+    from controller.commands import CommandQueue
+    from controller.signals import stop_on_signals
+
+    commands = CommandQueue()
+    guard = stop_on_signals(lambda: commands.put("stop"))
+    try:
+        run_job(cfg, trials=args.trials, forever=args.forever, out=args.out, commands=commands, signals=guard)
+    finally:
+        interrupted = guard.ignore_from_now() if guard is not None else False
+    if interrupted:
+        raise KeyboardInterrupt   # main(): "interrupted", exit 130
     return 0
 
 

@@ -7,7 +7,7 @@ import os
 import platform
 import subprocess
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 from controller import __version__
 from adapters.core.errors import BadInput
@@ -52,13 +52,54 @@ def prepare_out_dir(out: str | Path) -> Path:
     return path
 
 
-def write_results(out: Path, document: dict[str, Any], table: str) -> Path:
+def write_results(out: Path, document: dict[str, Any], table: str, attempts_from: Path | None = None,
+                  trials_from: Path | None = None) -> Path:
+    """Writes results.json and results.md. With `attempts_from` (an attempts.jsonl), the document's
+    `attempts` are that file's records, read and written one at a time (the text is the same as with
+    the list in `document`), so that a long run's results never lie in memory whole; `trials_from`
+    (a trials.jsonl), its `trials` likewise."""
     target = out / "results.json"
     tmp = target.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(document, indent=2, default=_jsonable) + "\n", encoding="utf-8")
+    if attempts_from is None:
+        tmp.write_text(json.dumps(document, indent=2, default=_jsonable) + "\n", encoding="utf-8")
+    else:
+        streamed = {"trials": iter_journal(trials_from)} if trials_from is not None else {}
+        streamed["attempts"] = iter_journal(attempts_from)
+        _write_streamed(tmp, document, streamed)
     os.replace(tmp, target)  # a crash leaves the old file or the new one, never half of one
     (out / "results.md").write_text(table + "\n", encoding="utf-8")
     return target
+
+
+def iter_journal(path: Path) -> Iterator[dict[str, Any]]:
+    """The records of an attempts.jsonl, one at a time; a last line without its newline (a write cut
+    short by a kill) is not a record and is left out."""
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            if not line.endswith("\n"):
+                break
+            if line.strip():
+                yield json.loads(line)
+
+
+def _write_streamed(path: Path, document: dict[str, Any], streamed: dict[str, Iterator[dict[str, Any]]]) -> None:
+    """`json.dumps({**document, name: [...], ...}, indent=2)`, each of `streamed`'s lists written as
+    it is read, after the rest of the document and in `streamed`'s order."""
+    head = {k: v for k, v in document.items() if k not in streamed}
+    text = json.dumps(head, indent=2, default=_jsonable)
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(text[:-2] if head else "{")   # text ends with "\n}"
+        sep = "," if head else ""
+        for name, items in streamed.items():
+            f.write(f"{sep}\n  {json.dumps(name)}: [")
+            sep = ","
+            first = True
+            for record in items:
+                body = json.dumps(record, indent=2, default=_jsonable).replace("\n", "\n    ")
+                f.write(("\n    " if first else ",\n    ") + body)
+                first = False
+            f.write("]" if first else "\n  ]")
+        f.write("\n}\n")
 
 
 def _jsonable(value: Any) -> Any:

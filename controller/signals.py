@@ -9,7 +9,9 @@
             restore()
 
 The stop itself is the job's: a runner finishes the attempt in flight and ends at its next safe point.
-A second signal raises KeyboardInterrupt (exit 130). Off the main thread nothing is installed (None).
+A second signal raises KeyboardInterrupt (exit 130), unless the job has called `guard.defer()`: then
+it is only counted (`guard.interrupted`), and the job stops once it has written what it must.
+Off the main thread nothing is installed (None).
 """
 
 from __future__ import annotations
@@ -25,23 +27,54 @@ log = structlog.get_logger("graspcell.signals")
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
-def stop_on_signals(stop: Callable[[], None]) -> Callable[[], None] | None:
-    """Install the handlers; returns the function that puts the old ones back (None off the main thread)."""
-    if threading.current_thread() is not threading.main_thread():
-        return None
-    hits = {"n": 0}
+class SignalGuard:
+    """The installed handlers. Calling it puts the old ones back (`restore()`, as before).
 
-    def handler(signum, _frame):
-        hits["n"] += 1
-        if hits["n"] > 1:
+    `defer()`: from then on a signal is only counted, never raised, so that what the job does last
+    (closing the cell, writing its results) cannot be cut short by a second signal; the job reads
+    `interrupted` (a second signal came) once it is done and stops as a second signal asks (exit 130).
+    Idempotent: restoring twice is harmless, and each signal only adds to the count."""
+
+    def __init__(self, stop: Callable[[], None]):
+        self.stop = stop
+        self.hits = 0
+        self.deferred = False
+        self._old = {s: signal.signal(s, self._handler) for s in SIGNALS}
+
+    @property
+    def interrupted(self) -> bool:
+        """Whether a second signal came (a stop at once was asked for)."""
+        return self.hits > 1
+
+    def defer(self) -> None:
+        self.deferred = True
+
+    def _handler(self, signum, _frame) -> None:
+        self.hits += 1
+        if self.hits == 1:
+            log.info("stop requested", signal=signal.Signals(signum).name)
+            self.stop()
+        elif not self.deferred:
             raise KeyboardInterrupt
-        log.info("stop requested", signal=signal.Signals(signum).name)
-        stop()
+        # deferred: only counted (nothing written here: the main thread may be writing to the same stream)
 
-    old = {s: signal.signal(s, handler) for s in SIGNALS}
+    def ignore_from_now(self) -> bool:
+        """For a process about to exit: SIGINT/SIGTERM ignored from now on (the interpreter's
+        finalization resets Python handlers to the default, which would kill it with 143 while it
+        exits, but leaves an ignored signal ignored); returns `interrupted` as counted until then."""
+        for s in SIGNALS:
+            signal.signal(s, signal.SIG_IGN)
+        self._old = {}
+        return self.interrupted
 
-    def restore() -> None:
+    def __call__(self) -> None:
+        old, self._old = self._old, {}
         for s, h in old.items():
             signal.signal(s, h)
 
-    return restore
+
+def stop_on_signals(stop: Callable[[], None]) -> SignalGuard | None:
+    """Install the handlers; returns the guard, which, called, puts the old ones back (None off the main thread)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return SignalGuard(stop)

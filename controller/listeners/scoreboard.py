@@ -5,6 +5,7 @@ the trials' final summaries, and the objects placed and removed.
     runner = Runner(cell, listeners=[...], scoreboard=board)   # the runner feeds it first
     runner.run(trials=3)
     board.totals(), board.records, board.summaries, board.trials
+    Scoreboard(keep_records=False, keep_summaries=False)       # the daemon: running tallies only
 
 Objects are counted from the views: a trial's `start` transition reports the objects its new scene
 placed (`objects_left`), and each `placed` transition removes what `objects_left` went down by.
@@ -20,8 +21,10 @@ from controller.records import trial_summary
 
 
 class Scoreboard(CycleListener):
-    def __init__(self, keep_records: bool = True):
+    def __init__(self, keep_records: bool = True, keep_summaries: bool = True):
         self.keep_records = keep_records   # off for long collections: the listeners keep what they need
+        self.keep_summaries = keep_summaries   # off for the daemon: its journal keeps them (listeners/journal.py)
+        self.trials_done = 0
         self.records: list[dict[str, Any]] = []
         self.summaries: list[dict[str, Any]] = []          # each trial's final summary
         self.trial_objects: list[tuple[int, int]] = []     # (placed, removed) of each trial, beside summaries
@@ -59,6 +62,9 @@ class Scoreboard(CycleListener):
 
     def on_summary(self, view: CycleView, summary: dict[str, Any]) -> None:
         if summary["done"]:
+            self.trials_done += 1
+            if not self.keep_summaries:
+                return
             self.summaries.append(summary)
             self.trial_objects.append((self.objects_placed - self._trial_start[0],
                                        self.objects_removed - self._trial_start[1]))
@@ -73,7 +79,7 @@ class Scoreboard(CycleListener):
 
     def totals(self) -> dict[str, Any]:
         out = self.run_tally.totals(placed=self.objects_placed, removed=self.objects_removed)
-        out["trials"] = len(self.summaries)
+        out["trials"] = self.trials_done
         return out
 
     @property

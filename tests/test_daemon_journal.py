@@ -1,0 +1,150 @@
+"""`graspcell run` as a daemon (issue 13 item 2): every finished attempt is appended to
+DIR/attempts.jsonl as it happens (each trial's summary to trials.jsonl), so `kill -9` keeps them;
+results.json is built from those files; the scoreboard keeps only tallies; a second SIGTERM right after the first still writes the results."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from controller.jobs.run import run_job
+from tests.conftest import scripted_config
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _daemon(out: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "controller.cli", "run", "--config", "config/scripted.toml",
+                             "--forever", "--out", str(out)], cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+
+
+def _wait_for_lines(path: Path, n: int, timeout_s: float = 20.0, required: bool = True) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if path.exists() and path.read_bytes().count(b"\n") >= n:
+            return
+        time.sleep(0.02)
+    if required:
+        raise AssertionError(f"{path}: fewer than {n} lines after {timeout_s} s")
+
+
+def _records(path: Path) -> list[dict]:
+    text = path.read_text(encoding="utf-8")
+    lines = text.split("\n")
+    assert lines[-1] == "", "the last line is whole (ends in a newline)"
+    return [json.loads(line) for line in lines[:-1]]
+
+
+def test_kill_9_of_a_forever_run_keeps_every_finished_attempt(tmp_path):
+    out = tmp_path / "run"
+    proc = _daemon(out)
+    try:
+        _wait_for_lines(out / "attempts.jsonl", 50)
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+    assert proc.returncode == -signal.SIGKILL
+    records = _records(out / "attempts.jsonl")
+    assert len(records) >= 50
+    assert [r["attempt"] for r in records] == list(range(1, len(records) + 1))   # no gap, no repeat
+    assert all({"attempt", "trial", "outcome", "success", "t_c_s", "t_e_s"} <= r.keys() for r in records)
+    assert not (out / "results.json").exists()
+
+
+def test_results_json_is_built_from_the_journal_and_matches_it(tmp_path):
+    cfg = scripted_config(task={"trials": 3})
+    totals = run_job(cfg, out=tmp_path, install_signals=False, print_table=lambda _t: None)
+    doc = json.loads((tmp_path / "results.json").read_text())
+    journal = _records(tmp_path / "attempts.jsonl")
+    assert doc["attempts"] == journal
+    assert len(journal) == totals["attempts"] == doc["totals"]["attempts"] > 0
+    assert len(doc["trials"]) == 3 == doc["totals"]["trials"]
+    assert doc["trials"] == _records(tmp_path / "trials.jsonl")
+    assert [t["trial"] for t in doc["trials"]] == [1, 2, 3] and all(t["done"] for t in doc["trials"])
+
+
+def test_run_job_keeps_no_attempt_records_nor_trial_summaries_in_memory(tmp_path, monkeypatch):
+    from controller.listeners import scoreboard
+
+    boards = []
+    original = scoreboard.Scoreboard.__init__
+
+    def spy(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        boards.append(self)
+
+    monkeypatch.setattr(scoreboard.Scoreboard, "__init__", spy)
+    run_job(scripted_config(task={"trials": 2}), out=tmp_path, install_signals=False, print_table=lambda _t: None)
+    assert boards and all(b.records == [] and b.summaries == [] for b in boards)   # only tallies
+    assert boards[-1].attempts > 0
+
+
+def _two_sigterms(out: Path, gap_s: float | None) -> int:
+    proc = _daemon(out)
+    try:
+        _wait_for_lines(out / "attempts.jsonl", 20, timeout_s=5, required=False)   # running by then
+        proc.send_signal(signal.SIGTERM)
+        if gap_s is not None:
+            time.sleep(gap_s)
+        proc.send_signal(signal.SIGTERM)
+        return proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_two_sigterms_50_ms_apart_never_kill_the_run_before_its_results(tmp_path):
+    """Before: exit -15 (143 from a shell), no results.json. A second signal that comes while the run
+    is still going stops it at once (130); one that comes after the run has finished its stop (the
+    scripted cell stops within milliseconds) finds the results written and the handlers still there."""
+    out = tmp_path / "run"
+    code = _two_sigterms(out, 0.05)
+    assert code in (130, 0), code
+    doc = json.loads((out / "results.json").read_text())
+    assert doc["attempts"] == _records(out / "attempts.jsonl")
+    assert doc["totals"]["attempts"] == len(doc["attempts"]) >= 20
+
+
+def test_two_sigterms_back_to_back_write_the_results(tmp_path):
+    """(Two signals sent back to back may reach the process as one: standard signals do not queue.)"""
+    out = tmp_path / "run"
+    code = _two_sigterms(out, None)
+    assert code in (130, 0), code
+    doc = json.loads((out / "results.json").read_text())
+    assert doc["totals"]["attempts"] == len(doc["attempts"]) == len(_records(out / "attempts.jsonl"))
+
+
+def test_a_second_signal_during_the_run_stops_it_at_once_after_writing_the_results(tmp_path):
+    """In-process, deterministic: both SIGTERMs land inside the cycle (in a listener's hook)."""
+    import pytest
+
+    from controller.listeners.base import CycleListener
+
+    class Signaller(CycleListener):
+        sent = 0
+
+        def on_attempt(self, view, record):
+            if record["attempt"] == 5:
+                self.sent = 1
+                os.kill(os.getpid(), signal.SIGTERM)   # stop: taken at the next safe point
+
+        def on_transition(self, view, event, source, target, data):
+            if self.sent == 1:                         # the next transition, inside the cycle
+                self.sent = 2
+                os.kill(os.getpid(), signal.SIGTERM)
+
+    before = signal.getsignal(signal.SIGTERM)
+    cfg = scripted_config(world={"script": ["empty"]}, task={"attempts": 1000})
+    with pytest.raises(KeyboardInterrupt):
+        run_job(cfg, forever=True, out=tmp_path, listeners=[Signaller()], print_table=lambda _t: None)
+    assert signal.getsignal(signal.SIGTERM) is before   # put back
+    doc = json.loads((tmp_path / "results.json").read_text())
+    assert doc["attempts"] == _records(tmp_path / "attempts.jsonl")
+    assert 5 <= doc["totals"]["attempts"] == len(doc["attempts"])
