@@ -61,7 +61,7 @@ def write_results(out: Path, document: dict[str, Any], table: str, attempts_from
     target = out / "results.json"
     tmp = target.with_suffix(".json.tmp")
     if attempts_from is None:
-        tmp.write_text(json.dumps(document, indent=2, default=_jsonable) + "\n", encoding="utf-8")
+        tmp.write_text(json.dumps(document, indent=2, default=jsonable) + "\n", encoding="utf-8")
     else:
         streamed = {"trials": iter_journal(trials_from)} if trials_from is not None else {}
         streamed["attempts"] = iter_journal(attempts_from)
@@ -86,7 +86,7 @@ def _write_streamed(path: Path, document: dict[str, Any], streamed: dict[str, It
     """`json.dumps({**document, name: [...], ...}, indent=2)`, each of `streamed`'s lists written as
     it is read, after the rest of the document and in `streamed`'s order."""
     head = {k: v for k, v in document.items() if k not in streamed}
-    text = json.dumps(head, indent=2, default=_jsonable)
+    text = json.dumps(head, indent=2, default=jsonable)
     with open(path, "w", encoding="utf-8") as f:
         f.write(text[:-2] if head else "{")   # text ends with "\n}"
         sep = "," if head else ""
@@ -95,14 +95,15 @@ def _write_streamed(path: Path, document: dict[str, Any], streamed: dict[str, It
             sep = ","
             first = True
             for record in items:
-                body = json.dumps(record, indent=2, default=_jsonable).replace("\n", "\n    ")
+                body = json.dumps(record, indent=2, default=jsonable).replace("\n", "\n    ")
                 f.write(("\n    " if first else ",\n    ") + body)
                 first = False
             f.write("]" if first else "\n  ]")
         f.write("\n}\n")
 
 
-def _jsonable(value: Any) -> Any:
+def jsonable(value: Any) -> Any:
+    """`json.dumps(default=...)` for what records hold: numpy values and enums."""
     if hasattr(value, "tolist"):
         return value.tolist()
     if hasattr(value, "value"):

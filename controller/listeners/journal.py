@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from controller.listeners.base import CycleListener, CycleView
+from controller.results import jsonable
 
 JOURNAL_NAME = "attempts.jsonl"
 TRIALS_NAME = "trials.jsonl"
@@ -46,14 +47,6 @@ class AttemptJournal(CycleListener):
 
 
 def _append(f, record: dict[str, Any]) -> None:
-    line = json.dumps(record, default=_jsonable, separators=(",", ":")) + "\n"
+    line = json.dumps(record, default=jsonable, separators=(",", ":")) + "\n"
     f.write(line)   # one write of the whole line, then flushed: a kill leaves whole lines
     f.flush()
-
-
-def _jsonable(value: Any) -> Any:
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    if hasattr(value, "value"):
-        return value.value
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
