@@ -2,7 +2,7 @@
 
 The cell is the one owner of the live config: `cell.cfg` follows both hot swaps, and the runner,
 the results and the bus's `info` read it there. Requests to swap are checked before they get here
-(controller.commands.check_gripper / check_policy).
+(adapters.core.profiles.check_finger_config, controller.commands.check_policy).
 """
 
 from __future__ import annotations

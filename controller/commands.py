@@ -83,11 +83,6 @@ class CommandQueue:
 # ---------------------------------------------------------------- the checks (pure: any thread)
 
 
-def check_gripper(name: Any) -> str:
-    """`name` when it names a finger configuration; ConfigError listing the allowed ones otherwise."""
-    return check_finger_config(name)
-
-
 def model_dirs(cfg: Config) -> list[Path]:
     """The directories a `policy` command may take a model from, resolved: `[bus] model_dirs` and the
     directory of the configured `[policy] model`."""
@@ -206,7 +201,7 @@ def _answer_resume(view: "CycleView", args: dict[str, Any]) -> Answer:
 
 def _answer_gripper(view: "CycleView", args: dict[str, Any]) -> Answer:
     _refuse_if_ending(view, "gripper")
-    name = check_gripper(args["name"])
+    name = check_finger_config(args["name"])
     return {"name": name}, {"applies": NEXT_OBSERVE, "gripper": name, "state": view.state}
 
 
@@ -233,7 +228,7 @@ TABLE: dict[str, Command] = {c.name: c for c in (
     Command("stop", answer=_answer_end, apply=_apply_stop),
     Command("reset", answer=_answer_end, apply=lambda c, a: c.send("stop", reason="reset")),
     Command("gripper", ("name",), answer=_answer_gripper,
-            apply=lambda c, a: c.hold_gripper(check_gripper(a.get("name")))),
+            apply=lambda c, a: c.hold_gripper(check_finger_config(a.get("name")))),
     Command("policy", ("name",), ("model",), answer=_answer_policy,
             apply=lambda c, a: c.hold_policy(check_policy(c.cfg, a.get("name"), a.get("model")))),
     Command("status"),

@@ -14,8 +14,8 @@ where threads outside (the bus's command desk) read it.
 from __future__ import annotations
 
 import os
-from dataclasses import replace
 import random
+from dataclasses import replace
 import time
 from itertools import count
 from typing import Any
@@ -165,9 +165,9 @@ class Runner:
         done = self._work("observe", *calls)
         if done is None:
             return
-        self._observation, self._baseline, self.objects_left = done[:3]
-        if len(done) > 3:
-            self._observation = replace(self._observation, scene=done[3])
+        self._observation, self._baseline, self.objects_left, *scene = done
+        if scene:
+            self._observation = replace(self._observation, scene=scene[0])
         self.machine.send("observed", objects_left=self.objects_left, observation=self._observation)
 
     def _do_plan(self) -> None:
