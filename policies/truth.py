@@ -59,23 +59,23 @@ class TruthPolicy(Policy):
         if observation.scene is None:
             raise AdapterError("truth policy: the observation carries no ground truth (Observation.scene); "
                                "only a simulated world gives it")
+        stroke = observation.gripper.stroke_m if observation.gripper is not None else DEFAULT_STROKE_M
         grasps = []
         for obj in observation.scene:
             sides = [(obj.angle, obj.short_m, 0.0)]
             if self.cfg.both_sides:
                 sides.append((obj.angle + math.pi / 2, obj.long_m, -0.5))
-            stroke = observation.gripper.stroke_m if observation.gripper is not None else DEFAULT_STROKE_M
             for angle, width_m, penalty in sides:
-                if self.cfg.only_fitting and width_m + 2 * self.cfg.margin_m > stroke:
+                fits = width_m + 2 * self.cfg.margin_m <= stroke
+                if self.cfg.only_fitting and not fits:
                     continue
-                grasps.append(Grasp(obj.u, obj.v, angle, self._score(observation, obj, angle, width_m) + penalty))
+                score = self._score(observation, obj, angle, fits, stroke) + penalty
+                grasps.append(Grasp(obj.u, obj.v, angle, score))
         return sorted(grasps, key=lambda g: -g.score)
 
-    def _score(self, obs: Observation, obj: ObjectTruth, angle: float, width_m: float) -> float:
-        stroke = obs.gripper.stroke_m if obs.gripper is not None else DEFAULT_STROKE_M
-        fits = width_m + 2 * self.cfg.margin_m <= stroke
+    def _score(self, obs: Observation, obj: ObjectTruth, angle: float, fits: bool, stroke_m: float) -> float:
         inside = fingers_in_bin(Grasp(obj.u, obj.v, angle), obs)
-        clear = self._zones_clear(obs, obj, angle, stroke)
+        clear = self._zones_clear(obs, obj, angle, stroke_m)
         return 8.0 * fits + 4.0 * inside + 2.0 * clear + obj.visible + obj.top_z_m
 
     def _zones_clear(self, obs: Observation, obj: ObjectTruth, angle: float, stroke_m: float) -> bool:
