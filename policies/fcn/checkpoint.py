@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 
 from adapters.core.errors import ModelFileError
 from policies import angles
+from policies.fcn.config import ARCHITECTURES
 
 if TYPE_CHECKING:  # pragma: no cover
     import torch
@@ -33,8 +34,6 @@ if TYPE_CHECKING:  # pragma: no cover
     from policies.fcn.network import GraspFCN
 
 MODEL_SCHEMA = "graspcell.model/1"
-ARCHITECTURES = ("paper", "fast", "tiny")
-"""policies.fcn.network.ARCHITECTURES, here without torch (a test keeps the two equal)."""
 MAX_SIDECAR_BYTES = 1 << 20
 MAX_HEADER_BYTES = 16 << 20
 MAX_PX = 1 << 14

@@ -8,6 +8,9 @@ from pydantic import Field
 
 from policies.config import PolicyConfig
 
+#: the network architectures (policies/fcn/network.py builds them); here so torch-free code can check names
+ARCHITECTURES = ("paper", "fast", "tiny")
+
 
 class LearnedPolicyConfig(PolicyConfig):
     """What both learned policies share: the model file, torch's threads, how many grasps they rank,

@@ -35,9 +35,9 @@ from torch import nn
 
 from adapters.core.errors import ModelFileError
 from policies.angles import N_BINS
+from policies.fcn.config import ARCHITECTURES
 
 OUTPUT_CHANNELS = 2 * N_BINS
-ARCHITECTURES = ("paper", "fast", "tiny")
 # The paper's code subtracts a mean of 164 and does not scale; we also divide by 64 so that
 # from-scratch training with Adam at the paper's rate is well conditioned.
 PIXEL_MEAN = 164.0
