@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/calibrate.py --clutter-attempts 60 --per-object 5 \
         [--set world.collision_force_n=90 ...]
 
-Rows (each as the paper ran it): random grasps in clutter (10 objects, collection mode: what is
+Rows (each as the paper ran it): random grasps in clutter (16 objects, collection mode: what is
 picked goes back) with rg6 on toys, rg6 on YCB, omni4 on YCB; the heuristic on single objects
 (each object alone, `--per-object` attempts, re-dropped from a seed each time) with rg6, omni4
 and omni2 on Level-1 and Level-2. Every attempt goes through the same calls and label as the pick
@@ -180,7 +180,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--clutter-attempts", type=int, default=60)
     ap.add_argument("--per-scene", type=int, default=15)
-    ap.add_argument("--clutter-objects", type=int, default=10, help="objects in the bin for the clutter rows")
+    ap.add_argument("--clutter-objects", type=int, default=16,
+                    help="objects in the bin for the clutter rows (the collection presets: 16)")
     ap.add_argument("--clutter-ycb", default="ycb_l1+ycb_l2", help="the YCB set of the clutter rows")
     ap.add_argument("--per-object", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)

@@ -27,16 +27,16 @@ from controller.logs import configure  # noqa: E402
 from controller.jobs.eval_report import plot_rates  # noqa: E402
 
 OUT = ROOT / "benchmarks" / "results" / "ceiling.json"
-# the world variants measured while re-calibrating (docs/calibration.md, "The clutter ceiling")
+# the world variants measured while re-calibrating (docs/calibration.md, "The clutter ceiling"), each
+# written out in full against the frozen defaults of adapters/pybullet/config.py
+BEFORE = ["world.bin_y_m=0.40", "world.bin_wall_m=0.10", "world.insertion_m=0.035"]
 VARIANTS = {
-    "today": [],
-    "bin 60x70": ["world.bin_y_m=0.70"],
-    "bin 60x70, walls 5 cm": ["world.bin_y_m=0.70", "world.bin_wall_m=0.05"],
-    "bin 60x70, walls 5 cm, tips 5 cm in": ["world.bin_y_m=0.70", "world.bin_wall_m=0.05", "world.insertion_m=0.05"],
-    "... + paper's drop region": ["world.bin_y_m=0.70", "world.bin_wall_m=0.05", "world.insertion_m=0.05",
-                                  "world.drop_x_m=0.345", "world.drop_y_m=0.45"],
-    "... + 3 mm arm error": ["world.bin_y_m=0.70", "world.bin_wall_m=0.05", "world.insertion_m=0.05",
-                             "world.execution_error_m=0.003", "world.execution_error_rad=0.01"],
+    "before: bin 60x40, walls 10 cm, tips 3.5 cm in": BEFORE,
+    "bin 60x70": ["world.bin_wall_m=0.10", "world.insertion_m=0.035"],
+    "bin 60x70, walls 5 cm": ["world.insertion_m=0.035"],
+    "frozen: bin 60x70, walls 5 cm, tips 5 cm in": [],
+    "... + paper's drop region": ["world.drop_x_m=0.345", "world.drop_y_m=0.45"],
+    "... + 3 mm arm error": ["world.execution_error_m=0.003", "world.execution_error_rad=0.01"],
 }
 
 

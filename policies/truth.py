@@ -35,8 +35,9 @@ class TruthPolicyConfig(PolicyConfig):
     type: Literal["truth"] = "truth"
     margin_m: float = Field(default=0.01, ge=0, le=0.1)
     """The open fingers must clear the object's side by this much to count as fitting around it."""
-    insertion_m: float = Field(default=0.035, ge=0, le=0.15)
-    """How far below an object's top the fingertips are taken to go (the world's `insertion_m`):
+    insertion_m: float = Field(default=0.05, ge=0, le=0.15)
+    """How far below an object's top the fingertips are taken to go (the world's `insertion_m`, whose
+    default this follows; tests/test_truth_policy.py keeps the two equal):
     something higher than that in a finger's landing zone blocks the finger."""
     finger_thickness_m: float = Field(default=0.02, gt=0, le=0.1)
     """Thickness of a finger along the closing direction (its landing zone's depth)."""

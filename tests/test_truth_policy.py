@@ -110,3 +110,12 @@ def test_in_the_pybullet_world_it_finds_each_object_where_it_lies():
         # the box stands on end (0.158 x 0.06 m seen from above): it fits, and it is the higher
         assert (grasps[0].u, grasps[0].angle) == (box.u, pytest.approx(box.angle))
         assert (grasps[1].u, grasps[1].angle) == (ball.u, pytest.approx(ball.angle))
+
+
+def test_its_insertion_depth_is_the_worlds():
+    """`truth` judges a finger's landing zone at the depth the tips really go to: its default must
+    follow the frozen world's (adapters/pybullet/config.py), or every clearance it computes is wrong."""
+    from adapters.pybullet.config import PybulletWorldConfig
+    from policies.truth import TruthPolicyConfig
+
+    assert TruthPolicyConfig().insertion_m == PybulletWorldConfig().insertion_m

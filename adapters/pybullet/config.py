@@ -35,10 +35,12 @@ class PybulletWorldConfig(AdapterConfig):
     bin_friction: float = Field(default=0.5, gt=0, le=2)
     bin_x_m: float = Field(default=0.60, ge=0.2, le=1.2)
     """The pick bin's inner floor along x (the image's width)."""
-    bin_y_m: float = Field(default=0.40, ge=0.2, le=0.75)
-    """... and along y (the image's height; a D435 at 1 m sees about 0.78 m of it)."""
-    bin_wall_m: float = Field(default=0.10, gt=0.02, le=0.3)
-    """Height of the bins' walls."""
+    bin_y_m: float = Field(default=0.70, ge=0.2, le=0.75)
+    """... and along y (the image's height; a D435 at 1 m sees about 0.78 m of it). 0.60 x 0.70 m is
+    the paper's white pick bin (docs/calibration.md, "The frozen world")."""
+    bin_wall_m: float = Field(default=0.05, gt=0.02, le=0.3)
+    """Height of the bins' walls: "a shallow bin" (DeepClawBenchmark records no depth; 5 cm is this
+    project's reading). Higher walls put the open fingers on the rim beside a ball that rolled there."""
     drop_x_m: float | None = Field(default=None, gt=0.05, le=1.2)
     """Where a new pile is dropped and picked objects are put back, centred in the bin: x side ..."""
     drop_y_m: float | None = Field(default=None, gt=0.05, le=0.75)
@@ -59,8 +61,9 @@ class PybulletWorldConfig(AdapterConfig):
     """Standard deviation of the grasp height's error: the depth the camera reads at the grasp point
     (a D435 at 1 m is off by about 1 % of the distance) and the arm's error along z. A rigid pinch
     placed too high on a ball squeezes it out; soft fingers curl over it."""
-    insertion_m: float = Field(default=0.035, ge=0, le=0.15)
-    """How far below the seen top surface the fingertips descend (floored just above the bin floor)."""
+    insertion_m: float = Field(default=0.05, ge=0, le=0.15)
+    """How far below the seen top surface the fingertips descend (floored just above the bin floor):
+    most of the authors' soft-finger grasps went as deep as their rule allowed, below a ball's equator."""
     floor_clearance_m: float = Field(default=0.008, ge=0.001, le=0.05)
     """Fingertips stop this far above the bin floor."""
     tool_speed_m_s: float = Field(default=0.25, gt=0, le=1.5)
