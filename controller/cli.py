@@ -46,9 +46,10 @@ def build_parser() -> argparse.ArgumentParser:
     _bus_client_parsers(sub)
     _eval_parser(sub)
     _train_parser(sub)
-    from controller import cli_collect
+    from controller import cli_collect, cli_reproduce
 
     cli_collect.add_parsers(sub)
+    cli_reproduce.add_parser(sub)
     return p
 
 
@@ -88,6 +89,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         return cli_collect.dispatch(args)
     if args.verb == "train":
         return _train(args)
+    if args.verb == "reproduce":
+        from controller import cli_reproduce
+
+        return cli_reproduce.dispatch(args)
     if args.verb == "eval":
         return _eval(args)
     if args.verb in ("watch", "send"):
