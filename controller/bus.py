@@ -28,7 +28,7 @@ from typing import Any, Callable
 import structlog
 import zenoh
 
-from controller import endpoints
+from controller import bus_security, endpoints
 from adapters.core.errors import BadInput, BusError
 
 log = structlog.get_logger("graspcell.bus")
@@ -100,6 +100,10 @@ class SessionPlan:
     fell_back_from: list[str] = field(default_factory=list)
     section: str = "bus"
     """The config section the endpoints came from, named in errors: `bus`, or `collect` (a fleet)."""
+    tls: Any = None
+    """A `BusTlsConfig` (controller/bus_config.py) for tls/ endpoints, or None."""
+    commanders: tuple[str, ...] = ()
+    """Certificate common names that may query `cmd`; () for no access control."""
 
     def zenoh_config(self) -> zenoh.Config:
         conf = zenoh.Config()
@@ -113,6 +117,8 @@ class SessionPlan:
         if self.require_connect and self.connect:
             settings["connect/exit_on_failure"] = True
             settings["connect/timeout_ms"] = int(self.connect_timeout_s * 1000)
+        settings.update(bus_security.tls_settings(self.tls))
+        settings.update(bus_security.access_control(list(self.commanders)))
         for key, value in settings.items():
             try:
                 conf.insert_json5(key, json.dumps(value))
@@ -140,7 +146,8 @@ def plan_session(bus, *, listen: bool = True) -> SessionPlan:
                 kept.append(ep)
         listen_on = kept
     return SessionPlan(bus.mode, listen_on, list(dict.fromkeys(connect)), bus.scouting,
-                       bus.require_connect, bus.connect_timeout_s, fell_back)
+                       bus.require_connect, bus.connect_timeout_s, fell_back,
+                       tls=bus.tls, commanders=tuple(bus.commanders))
 
 
 def peer_plan(listen: list[str], connect: list[str], section: str = "collect") -> SessionPlan:
@@ -148,9 +155,10 @@ def peer_plan(listen: list[str], connect: list[str], section: str = "collect") -
     return SessionPlan("peer", list(listen), list(connect), section=section)
 
 
-def client_plan(connect: list[str], mode: str = "client", timeout_s: float = 3.0) -> SessionPlan:
-    """A tool's session (watch, send): no listener, connected to the given endpoints."""
-    return SessionPlan(mode, [], [endpoints.check_endpoint(e) for e in connect], False, True, timeout_s)
+def client_plan(connect: list[str], mode: str = "client", timeout_s: float = 3.0, tls=None) -> SessionPlan:
+    """A tool's session (watch, send): no listener, connected to the given endpoints; `tls` from
+    `bus_security.client_tls` for tls/ ones."""
+    return SessionPlan(mode, [], [endpoints.check_endpoint(e) for e in connect], False, True, timeout_s, tls=tls)
 
 
 @functools.lru_cache(maxsize=None)
@@ -196,6 +204,12 @@ class BusSession:
         plan = plan_or_bus if isinstance(plan_or_bus, SessionPlan) else plan_session(plan_or_bus)
         if plan.fell_back_from:
             log.info("hub port taken; connecting to it", hub=plan.fell_back_from, listen=plan.listen)
+        exposed = bus_security.exposed_without_tls(plan.listen)
+        if exposed:
+            log.warning("bus listens beyond loopback without TLS", node=name, endpoints=exposed,
+                        risk="any host that reaches these ports can read the status streams and command the cell",
+                        fix="listen on tls/ with [bus.tls] and [bus] commanders (docs/bus.md, Security)"
+                        if plan.section == "bus" else f"[{plan.section}] links have no TLS: keep them on loopback")
         try:
             session = zenoh.open(plan.zenoh_config())
         except zenoh.ZError as exc:
@@ -203,8 +217,11 @@ class BusSession:
                 raise BusError(f"{plan.section}: cannot open a zenoh session (listen {plan.listen}, "
                                f"connect {plan.connect}): {_first_line(exc)}") from None
             if not plan.listen:   # a tool (watch, send) that found nobody to talk to
+                tls = ("; over tls/ the handshake fails too when --tls-ca did not sign the cell's certificate "
+                       "or the cell wants a client certificate (--tls-cert, --tls-key) it trusts"
+                       if any(e.startswith("tls/") for e in plan.connect) else "")
                 raise BusError(f"nothing answers at {', '.join(plan.connect)} ({_first_line(exc)}); is "
-                               "`graspcell run` running with [bus] enabled? --connect picks another endpoint") from None
+                               f"`graspcell run` running with [bus] enabled? --connect picks another endpoint{tls}") from None
             raise BusError(f"bus: cannot open a zenoh session (listen {plan.listen}, connect {plan.connect}): "
                            f"{_first_line(exc)}; check [bus] listen/connect") from None
         return cls(session, plan, name)

@@ -170,6 +170,9 @@ def _bus_client_parsers(sub) -> None:
         parser.add_argument("--mode", choices=["client", "peer"], default="client",
                             help="zenoh mode of this tool (default: client, so the hub forwards every cell to it)")
         parser.add_argument("--log-level", choices=["debug", "info", "warning", "error"], default="warning")
+        from controller.bus_security import add_tls_options
+
+        add_tls_options(parser)
 
     watch = sub.add_parser("watch", help="show the status streams of one or all cells")
     watch.add_argument("--cell", metavar="ID", help="only this cell (default: every cell seen)")
@@ -197,6 +200,8 @@ def _bus_client(args: argparse.Namespace) -> int:
     from controller.endpoints import DEFAULT_HUB, check_endpoint
     from adapters.core.errors import BadInput
 
+    from controller.bus_security import client_tls
+
     logs.configure("console", args.log_level)
     connect = args.connect or [DEFAULT_HUB]
     for endpoint in connect:
@@ -204,20 +209,21 @@ def _bus_client(args: argparse.Namespace) -> int:
             check_endpoint(endpoint)
         except ValueError as exc:
             raise BadInput(f"--connect: {exc}") from None
+    tls = client_tls(connect, args.tls_ca, args.tls_cert, args.tls_key)
     if args.verb == "watch":
         from controller.jobs.watch import watch
 
         if args.count is not None and args.count < 1:
             raise BadInput(f"--count {args.count}: must be at least 1")
         watch(connect=connect, cell=args.cell, fmt=args.format, mode=args.mode,
-              duration_s=args.duration, count=args.count)
+              duration_s=args.duration, count=args.count, tls=tls)
         return 0
     from controller.jobs.send import parse_args, send
 
     if args.timeout <= 0:
         raise BadInput(f"--timeout {args.timeout}: must be positive")
     reply = send(args.cell, args.command, parse_args(args.args), connect=connect, mode=args.mode,
-                 timeout_s=args.timeout)
+                 timeout_s=args.timeout, tls=tls)
     print(json.dumps(reply, indent=2))
     return 0 if reply.get("ok", reply.get("schema") == "graspcell.info/1") else 1
 

@@ -42,14 +42,14 @@ def split(text: str) -> tuple[str, str, int]:
 
 
 def port_taken(endpoint: str) -> bool:
-    """Whether a TCP listener already holds this endpoint's port (another cell on this host).
+    """Whether a TCP listener already holds this tcp/ or tls/ endpoint's port (another cell on this host).
 
     SO_REUSEADDR makes the probe ignore connections lingering in TIME_WAIT, so only a live listener
     counts; a race with a cell starting at the same moment is still possible and surfaces as a
     one-line BusError when the session opens.
     """
     proto, host, port = split(endpoint)
-    if proto != "tcp" or port == 0:
+    if proto not in ("tcp", "tls") or port == 0:   # tls/ runs over a TCP listener too
         return False
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
     with socket.socket(family, socket.SOCK_STREAM) as probe:

@@ -43,8 +43,9 @@ def parse_args(words: list[str]) -> dict[str, Any]:
 
 
 def send(cell: str, command: str, args: dict[str, Any], *, connect: list[str], mode: str = "client",
-         timeout_s: float = 5.0) -> dict[str, Any]:
-    """The cell's reply (a graspcell.reply/1 or, for `info`, graspcell.info/1 message)."""
+         timeout_s: float = 5.0, tls=None) -> dict[str, Any]:
+    """The cell's reply (a graspcell.reply/1 or, for `info`, graspcell.info/1 message); `tls` from
+    `bus_security.client_tls`."""
     from controller.bus import BusSession, client_plan, keys
 
     if not re.match(CELL_ID_PATTERN, cell):
@@ -53,7 +54,7 @@ def send(cell: str, command: str, args: dict[str, Any], *, connect: list[str], m
         raise CommandError(f"COMMAND '{command}': unknown; known: {', '.join(COMMANDS)}, info")
     key = keys.info(cell) if command == "info" else keys.cmd(cell)
     payload = None if command == "info" else json.dumps({"command": command, "args": args})
-    with BusSession.open(client_plan(connect, mode, timeout_s), name="send") as bus:
+    with BusSession.open(client_plan(connect, mode, timeout_s, tls), name="send") as bus:
         querier = bus.session.declare_querier(key, timeout=timeout_s)
         try:
             # Declarations propagate asynchronously: a query sent before the cell's queryable is
@@ -70,4 +71,6 @@ def send(cell: str, command: str, args: dict[str, Any], *, connect: list[str], m
                 raise BusError(f"cell '{cell}': {reply.err.payload.to_string()}")
         finally:
             querier.undeclare()
-    raise BusError(f"cell '{cell}' did not reply within {timeout_s:g} s")
+    # zenoh ends a query it drops by access control at once, with no reply at all (a timeout is an error reply)
+    raise BusError(f"cell '{cell}' refused the query without a reply: a cell with [bus] commanders takes commands "
+                   "only from the certificates it lists (--tls-cert, --tls-key of one of them)")

@@ -53,8 +53,9 @@ def _newer(message: dict[str, Any], current: dict[str, Any] | None) -> bool:
 
 def watch(*, connect: list[str], cell: str | None = None, fmt: str = "table", mode: str = "client",
           duration_s: float | None = None, count: int | None = None, out=None, width: int | None = None,
-          on_ready: Callable[[], None] | None = None) -> int:
-    """Runs until Ctrl-C, `duration_s` or `count` messages printed; returns how many it printed."""
+          on_ready: Callable[[], None] | None = None, tls=None) -> int:
+    """Runs until Ctrl-C, `duration_s` or `count` messages printed; returns how many it printed. `tls`
+    from `bus_security.client_tls`."""
     from controller.bus import BusSession, client_plan, keys
 
     out = out or sys.stdout
@@ -62,7 +63,7 @@ def watch(*, connect: list[str], cell: str | None = None, fmt: str = "table", mo
     target = cell or "*"
     views: dict[str, CellView] = {}
     printed = 0
-    with BusSession.open(client_plan(connect, mode), name="watch") as bus:
+    with BusSession.open(client_plan(connect, mode, tls=tls), name="watch") as bus:
         bus.subscriber(keys.status(target), lambda s: _queue_payload(inbox, s.payload.to_bytes()))
         bus.liveliness_subscriber(keys.alive(target), lambda s: inbox.put(_presence(s)))
         for reply in bus.session.get(keys.status(target), timeout=2.0):   # the caches: last state, summary

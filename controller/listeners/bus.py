@@ -125,9 +125,16 @@ class BusPublisher(CycleListener):
 
     # ------------------------------------------------------------ queries in (zenoh threads)
     def _on_cmd(self, query: zenoh.Query) -> None:
-        payload = query.payload.to_bytes() if query.payload is not None else None
-        body = self.desk.handle(payload)
-        self._reply(query, keys.cmd(self.cell), body)   # first: nothing after this can cost the reply
+        key = keys.cmd(self.cell)
+        if str(query.key_expr) != key:
+            # a wildcard query (graspcell/**) reaches this queryable too, but [bus] commanders' access
+            # control guards only the exact cmd keys: so only those command (bus_security.access_control)
+            body = {"ok": False, "command": None,
+                    "error": f"commands go to the exact key {key}, not to '{query.key_expr}'"}
+        else:
+            payload = query.payload.to_bytes() if query.payload is not None else None
+            body = self.desk.handle(payload)
+        self._reply(query, key, body)   # first: nothing after this can cost the reply
         if body["ok"]:
             log.info("command", cell=self.cell, command=body["command"], applies=body.get("applies"))
         else:

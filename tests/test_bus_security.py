@@ -1,0 +1,173 @@
+"""Who may command the cell (docs/bus.md, Security): TLS with certificates this test makes, Zenoh's
+access control from `[bus] commanders`, and the warning for a cell exposed without TLS.
+
+A real cell (`run_job` on a thread) listens on tls/127.0.0.1 and tcp/127.0.0.1; the clients are the
+real `graspcell send` / `watch` (through `cli.main` and `watch()`) and a plain zenoh query."""
+
+from __future__ import annotations
+
+import io
+import json
+
+import pytest
+import structlog
+
+from adapters.core.errors import BusError
+from controller.bus import BusSession, SessionPlan, client_plan, peer_plan
+from controller.bus_config import BusTlsConfig
+from controller.bus_security import exposed_without_tls
+from controller.cli import main
+from controller.jobs.watch import watch
+from tests.bus_support import CellThread, endpoint, free_port, bus_logging  # noqa: F401 (autouse)
+from tests.test_bus_live import live_config
+from tests.tls_support import make_pki
+
+CELL = "tlscell"
+
+
+@pytest.fixture(scope="module")
+def pki(tmp_path_factory):
+    return make_pki(tmp_path_factory.mktemp("pki"), [CELL, "operator", "visitor"])
+
+
+@pytest.fixture
+def tls_cell(pki):
+    """The cell on tls/ (certificates, mutual TLS, commanders = ["operator"]) and on plain tcp/ loopback."""
+    ca, ids = pki
+    tls_port, tcp_port = free_port(), free_port()
+    cfg = live_config(CELL, tls_port, bus={
+        "listen": [f"tls/127.0.0.1:{tls_port}", endpoint(tcp_port)],
+        "tls": {"ca": ca, "certificate": ids[CELL].certificate, "private_key": ids[CELL].private_key},
+        "commanders": ["operator"]})
+    cell = CellThread(cfg, forever=True).start(listening_on=tls_port)
+    try:
+        yield cell, f"tls/127.0.0.1:{tls_port}", endpoint(tcp_port)
+    finally:
+        cell.abandon()
+
+
+def as_client(pki, who: str | None) -> list[str]:
+    ca, ids = pki
+    return ["--tls-ca", ca] + (["--tls-cert", ids[who].certificate, "--tls-key", ids[who].private_key] if who else [])
+
+
+def send(capsys, connect: str, *words: str, timeout: str = "5"):
+    rc = main(["send", CELL, *words, "--connect", connect, "--timeout", timeout])
+    captured = capsys.readouterr()
+    return rc, captured.out, captured.err
+
+
+def client_tls(pki, who: str) -> BusTlsConfig:
+    ca, ids = pki
+    return BusTlsConfig(ca=ca, certificate=ids[who].certificate, private_key=ids[who].private_key)
+
+
+@pytest.mark.zenoh
+def test_only_a_listed_certificate_commands_and_an_unlisted_peer_still_watches(tls_cell, pki, capsys):
+    cell, tls, tcp = tls_cell
+    # an unlisted certificate: zenoh's access control drops the query; the cell never sees it
+    rc, out, err = send(capsys, tls, "stop", *as_client(pki, "visitor"))
+    assert rc == 1 and out == "" and err.count("\n") == 1 and "refused the query" in err, err
+    # a plain tcp peer has no certificate at all: refused the same way
+    rc, _, err = send(capsys, tcp, "stop")
+    assert rc == 1 and "refused the query" in err, err
+    # a wildcard query reaches the cmd queryable past the ACL's exact keys: the cell refuses to act on it
+    with BusSession.open(client_plan([tls], tls=client_tls(pki, "visitor")), name="probe") as bus:
+        replies = [json.loads(r.ok.payload.to_string()) for r in
+                   bus.session.get("graspcell/**", payload=json.dumps({"command": "stop"}), timeout=5.0)
+                   if r.ok is not None]
+    cmd = [m for m in replies if m.get("schema") == "graspcell.reply/1"]
+    assert cmd and all(not m["ok"] and "exact key" in m["error"] for m in cmd), replies
+    # ...and the unlisted peer still subscribes: the cell keeps cycling after every refused stop
+    out = io.StringIO()
+    watch(connect=[tls], cell=CELL, fmt="json", count=40, duration_s=20, out=out, tls=client_tls(pki, "visitor"))
+    seen = [json.loads(line) for line in out.getvalue().splitlines()]
+    attempts = [m["attempt"] for m in seen if m["schema"] == "graspcell.attempt/1"]
+    assert len(set(attempts)) >= 2 and all(m.get("state") != "done" for m in seen), seen
+    # the listed certificate commands
+    rc, out, _ = send(capsys, tls, "status", *as_client(pki, "operator"))
+    assert rc == 0 and json.loads(out)["ok"] is True
+    rc, out, _ = send(capsys, tls, "stop", *as_client(pki, "operator"))
+    assert rc == 0 and json.loads(out)["ok"] is True
+    cell.join()
+
+
+@pytest.mark.zenoh
+def test_a_client_that_cannot_check_the_cell_or_show_a_certificate_is_refused(tls_cell, pki, tmp_path, capsys):
+    cell, tls, _ = tls_cell
+    other_ca, _ = make_pki(tmp_path, [])
+    # trusts another CA: the client rejects the cell's certificate during the handshake
+    rc, _, err = send(capsys, tls, "status", "--tls-ca", other_ca, timeout="1")
+    assert rc == 1 and err.count("\n") == 1 and "nothing answers" in err and "handshake" in err, err
+    # no CA at all (past the CLI's own check): zenoh's default roots do not know the test CA either
+    no_ca = BusTlsConfig(certificate=client_tls(pki, "operator").certificate,
+                         private_key=client_tls(pki, "operator").private_key)
+    with pytest.raises(BusError, match="nothing answers"):
+        BusSession.open(client_plan([tls], timeout_s=1.0, tls=no_ca), name="no-ca").close()
+    # the right CA but no certificate of its own: the mutual-TLS cell refuses it
+    rc, _, err = send(capsys, tls, "status", *as_client(pki, None), timeout="1")
+    assert rc == 1 and "nothing answers" in err, err
+    assert cell.thread.is_alive()
+
+
+def test_tls_options_of_the_clients_are_checked_before_connecting(pki, tmp_path, capsys):
+    ca, ids = pki
+    cases = [
+        (["--connect", "tls/127.0.0.1:9"], "needs --tls-ca FILE"),
+        (["--connect", "tls/127.0.0.1:9", "--tls-ca", ca, "--tls-cert", ids["visitor"].certificate], "go together"),
+        (["--connect", "tls/127.0.0.1:9", "--tls-ca", str(tmp_path / "nope.pem")], "--tls-ca: no such file"),
+        (["--connect", "tls/127.0.0.1:9", "--tls-ca", __file__], "not a PEM file"),
+    ]
+    for args, says in cases:
+        rc = main(["send", CELL, "status", *args])
+        err = capsys.readouterr().err
+        assert rc == 2 and says in err and err.count("\n") == 1, (args, err)
+
+
+def test_bus_tls_settings_are_checked_when_the_config_loads(pki, tmp_path, capsys):
+    ca, ids = pki
+    cell = ids[CELL]
+    cases = [
+        ([f"bus.tls.ca={tmp_path / 'gone.pem'}"], "bus.tls.ca", "no such file"),
+        ([f"bus.tls.certificate={__file__}", f"bus.tls.private_key={cell.private_key}"], "bus.tls.certificate",
+         "not a PEM file"),
+        (['bus.listen=["tls/0.0.0.0:7447"]'], "bus", "needs bus.tls.ca, bus.tls.certificate, bus.tls.private_key"),
+        (['bus.listen=["tls/0.0.0.0:7447"]', f"bus.tls.ca={ca}"], "bus", "needs bus.tls.certificate"),
+        (['bus.connect=["tls/10.0.0.5:7447"]', f"bus.tls.ca={ca}"], "bus", "needs bus.tls.certificate"),
+        ([f"bus.tls.certificate={cell.certificate}"], "bus", "certificate and private_key go together"),
+        (['bus.commanders=["operator"]'], "bus", "need a tls/ endpoint"),
+        (['bus.commanders=[""]'], "bus.commanders", "certificate common name"),
+    ]
+    for overrides, key, says in cases:
+        rc = main(["config", "validate", *[w for o in overrides for w in ("--set", o)]])
+        err = capsys.readouterr().err
+        assert rc == 2 and f"{key}:" in err and says in err and err.count("\n") == 1, (overrides, err)
+    ok = ['bus.listen=["tls/0.0.0.0:7447"]', f"bus.tls.ca={ca}", f"bus.tls.certificate={cell.certificate}",
+          f"bus.tls.private_key={cell.private_key}", 'bus.commanders=["operator"]']
+    assert main(["config", "validate", *[w for o in ok for w in ("--set", o)]]) == 0
+    # connecting to a router over TLS without showing a certificate needs only the CA
+    assert main(["config", "validate", "--set", 'bus.connect=["tls/10.0.0.5:7447"]', "--set", f"bus.tls.ca={ca}",
+                 "--set", "bus.tls.mutual=false"]) == 0
+
+
+def test_which_endpoints_expose_the_cell_without_tls():
+    assert exposed_without_tls(["tcp/0.0.0.0:7447", "tcp/[::]:7447", "tcp/10.0.0.5:7447", "udp/0.0.0.0:7447",
+                                "tcp/127.0.0.1:7447", "tcp/localhost:7447", "tcp/[::1]:7447", "tls/0.0.0.0:7448"]) \
+        == ["tcp/0.0.0.0:7447", "tcp/[::]:7447", "tcp/10.0.0.5:7447", "udp/0.0.0.0:7447"]
+
+
+@pytest.mark.zenoh
+def test_listening_beyond_loopback_without_tls_warns_in_one_line_at_start(pki):
+    tls = client_tls(pki, CELL)
+    # 192.0.2.1 (TEST-NET-1) is on no interface here: the warning comes first, then zenoh cannot bind,
+    # so nothing is ever exposed by this test
+    with structlog.testing.capture_logs() as logs:
+        with pytest.raises(BusError, match="192.0.2.1"):
+            BusSession.open(peer_plan(["tcp/192.0.2.1:0"], [], section="bus"), name="exposed")
+        with pytest.raises(BusError, match="192.0.2.1"):
+            BusSession.open(SessionPlan("peer", ["tls/192.0.2.1:0"], [], tls=tls), name="exposed-tls")
+        BusSession.open(peer_plan([endpoint(0)], [], section="bus"), name="loopback").close()
+    warnings = [e for e in logs if e["log_level"] == "warning"]
+    assert len(warnings) == 1, logs
+    assert warnings[0]["event"] == "bus listens beyond loopback without TLS"
+    assert warnings[0]["endpoints"] == ["tcp/192.0.2.1:0"] and "commanders" in warnings[0]["fix"]
