@@ -67,10 +67,10 @@ def test_only_a_listed_certificate_commands_and_an_unlisted_peer_still_watches(t
     cell, tls, tcp = tls_cell
     # an unlisted certificate: zenoh's access control drops the query; the cell never sees it
     rc, out, err = send(capsys, tls, "stop", *as_client(pki, "visitor"))
-    assert rc == 1 and out == "" and err.count("\n") == 1 and "refused the query" in err, err
+    assert rc == 1 and out == "" and err.count("\n") == 1 and "gave no reply" in err, err
     # a plain tcp peer has no certificate at all: refused the same way
     rc, _, err = send(capsys, tcp, "stop")
-    assert rc == 1 and "refused the query" in err, err
+    assert rc == 1 and "gave no reply" in err, err
     # a wildcard query reaches the cmd queryable past the ACL's exact keys: the cell refuses to act on it
     with BusSession.open(client_plan([tls], tls=client_tls(pki, "visitor")), name="probe") as bus:
         replies = [json.loads(r.ok.payload.to_string()) for r in

@@ -5,6 +5,7 @@
     graspcell send cell0 policy name=heuristic
     graspcell send cell0 info                              # the resolved config, versions, schema ids
     graspcell send cell1 stop --connect tcp/10.0.0.5:7447  # a cell reporting to a router elsewhere
+    graspcell send cell0 stop --connect tls/10.0.0.5:7447 --tls-ca ca.pem --tls-cert operator.pem --tls-key operator.key
 
 Exit 0 only when the reply says ok; 1 when it says no or no cell answered; 2 for bad arguments.
 """
@@ -72,5 +73,5 @@ def send(cell: str, command: str, args: dict[str, Any], *, connect: list[str], m
         finally:
             querier.undeclare()
     # zenoh ends a query it drops by access control at once, with no reply at all (a timeout is an error reply)
-    raise BusError(f"cell '{cell}' refused the query without a reply: a cell with [bus] commanders takes commands "
-                   "only from the certificates it lists (--tls-cert, --tls-key of one of them)")
+    raise BusError(f"cell '{cell}' gave no reply: a cell with [bus] commanders drops the commands of every peer whose "
+                   "certificate it does not list (--tls-cert, --tls-key of a listed one), or the cell just closed")

@@ -3,6 +3,7 @@
     graspcell watch                         # live table of every cell on the local hub
     graspcell watch --cell cell0 --format json | jq .state
     graspcell watch --connect tcp/10.0.0.5:7447 --for 60
+    graspcell watch --connect tls/10.0.0.5:7447 --tls-ca ca.pem --tls-cert me.pem --tls-key me.key
 
 `table` redraws a rich table (state, trial, attempt, gripper, policy, the last outcomes, the running
 summary, alive or gone); `json` prints every message as one JSON line, plus a `graspcell.presence/1`
