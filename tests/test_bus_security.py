@@ -51,8 +51,8 @@ def as_client(pki, who: str | None) -> list[str]:
     return ["--tls-ca", ca] + (["--tls-cert", ids[who].certificate, "--tls-key", ids[who].private_key] if who else [])
 
 
-def send(capsys, connect: str, *words: str, timeout: str = "5"):
-    rc = main(["send", CELL, *words, "--connect", connect, "--timeout", timeout])
+def send(capsys, connect: str, *words: str, timeout: str = "5", cell: str = CELL):
+    rc = main(["send", cell, *words, "--connect", connect, "--timeout", timeout])
     captured = capsys.readouterr()
     return rc, captured.out, captured.err
 
@@ -171,3 +171,34 @@ def test_listening_beyond_loopback_without_tls_warns_in_one_line_at_start(pki):
     assert len(warnings) == 1, logs
     assert warnings[0]["event"] == "bus listens beyond loopback without TLS"
     assert warnings[0]["endpoints"] == ["tcp/192.0.2.1:0"] and "commanders" in warnings[0]["fix"]
+
+
+@pytest.mark.zenoh
+def test_a_cell_behind_a_tls_hub_judges_commands_by_the_hub_that_forwards_them(tmp_path, capsys):
+    """Two cells on one tls/ port: the second falls back to the first (the hub) over TLS. Zenoh's ACL sees
+    the neighbour link, so the second cell must list the hub's CN to take commands the hub forwards."""
+    ca, ids = make_pki(tmp_path, ["hub", "second", "operator"])
+    port = free_port()
+    hub_ep = f"tls/127.0.0.1:{port}"
+
+    def cell(name: str, commanders: list[str]):
+        return live_config(name, port, bus={
+            "listen": [hub_ep], "hub_fallback": True, "commanders": commanders,
+            "tls": {"ca": ca, "certificate": ids[name].certificate, "private_key": ids[name].private_key}})
+
+    operator = ["--tls-ca", ca, "--tls-cert", ids["operator"].certificate, "--tls-key", ids["operator"].private_key]
+    hub = CellThread(cell("hub", ["operator"]), forever=True).start(listening_on=port)
+    try:
+        strict = CellThread(cell("second", ["operator"]), forever=True).start()
+        rc, out, _ = send(capsys, hub_ep, "status", *operator, cell="hub")
+        assert rc == 0 and json.loads(out)["ok"]
+        rc, _, err = send(capsys, hub_ep, "status", *operator, cell="second")
+        assert rc == 1 and "gave no reply" in err, err   # forwarded by CN=hub, which "second" does not list
+        strict.commands.put("stop")
+        strict.join()
+        trusting = CellThread(cell("second", ["operator", "hub"]), forever=True).start()
+        rc, out, _ = send(capsys, hub_ep, "stop", *operator, cell="second")
+        assert rc == 0 and json.loads(out)["ok"]
+        trusting.join()
+    finally:
+        hub.abandon()
