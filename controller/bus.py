@@ -219,7 +219,7 @@ class BusSession:
             if not plan.listen:   # a tool (watch, send) that found nobody to talk to
                 tls = ("; over tls/ the handshake fails too when --tls-ca did not sign the cell's certificate "
                        "or the cell wants a client certificate (--tls-cert, --tls-key) it trusts"
-                       if any(e.startswith("tls/") for e in plan.connect) else "")
+                       if any(endpoints.uses_tls(e) for e in plan.connect) else "")
                 raise BusError(f"nothing answers at {', '.join(plan.connect)} ({_first_line(exc)}); is "
                                f"`graspcell run` running with [bus] enabled? --connect picks another endpoint{tls}") from None
             raise BusError(f"bus: cannot open a zenoh session (listen {plan.listen}, connect {plan.connect}): "

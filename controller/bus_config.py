@@ -8,12 +8,12 @@ from typing import Literal
 from pydantic import Field, field_validator, model_validator
 
 from adapters.core.config import StrictModel
-from controller.endpoints import check_endpoint
+from controller.endpoints import check_endpoint, uses_tls
 from controller.pem import check_pem_file
 
 
 class BusTlsConfig(StrictModel):
-    """`[bus.tls]`: the PEM files of Zenoh's TLS, used by every `tls/` endpoint (docs/bus.md, Security).
+    """`[bus.tls]`: the PEM files of Zenoh's TLS, used by every `tls/` and `quic/` endpoint (docs/bus.md, Security).
     A relative path is read from the current directory."""
 
     ca: str = ""
@@ -72,11 +72,11 @@ class BusConfig(StrictModel):
     like `[policy] model`: in the current directory, else in graspcell's own tree (the shipped
     `models/`). `[]`: only the configured model's directory."""
     tls: BusTlsConfig = BusTlsConfig()
-    """Certificates for `tls/` endpoints."""
+    """Certificates for `tls/` and `quic/` endpoints."""
     commanders: list[str] = []
     """Certificate common names (CN) of the peers that may query `graspcell/*/cmd`; every other peer's
     command is dropped by Zenoh's access control, while any peer that may connect can still subscribe.
-    Needs a `tls/` endpoint and `[bus.tls] mutual`. `[]` (default): no access control, any peer that
+    Needs a `tls/` (or `quic/`) endpoint and `[bus.tls] mutual`. `[]` (default): no access control, any peer that
     reaches the bus may command."""
 
     @field_validator("listen", "connect")
@@ -105,17 +105,17 @@ class BusConfig(StrictModel):
         tls = self.tls
         if bool(tls.certificate) != bool(tls.private_key):
             raise ValueError("bus.tls: certificate and private_key go together")
-        listen = [e for e in self.listen if e.startswith("tls/")]
-        connect = [e for e in self.connect if e.startswith("tls/")]
+        listen = [e for e in self.listen if uses_tls(e)]
+        connect = [e for e in self.connect if uses_tls(e)]
         if listen or connect:
             needs = ["ca"] if not tls.ca else []
             if (listen or tls.mutual) and not tls.certificate:
                 needs += ["certificate", "private_key"]
             if needs:
                 where = f"listen '{listen[0]}'" if listen else f"connect '{connect[0]}'"
-                raise ValueError(f"{where}: a tls/ endpoint needs {', '.join('bus.tls.' + n for n in needs)} "
+                raise ValueError(f"{where}: a tls/ or quic/ endpoint needs {', '.join('bus.tls.' + n for n in needs)} "
                                  "(PEM files; docs/bus.md, Security)")
         if self.commanders and not ((listen or connect) and tls.mutual):
             raise ValueError("bus.commanders: peers are told apart by their TLS certificates, so commanders "
-                             "need a tls/ endpoint in bus.listen or bus.connect and bus.tls.mutual = true")
+                             "need a tls/ (or quic/) endpoint in bus.listen or bus.connect and bus.tls.mutual = true")
         return self

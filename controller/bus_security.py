@@ -62,12 +62,12 @@ def access_control(commanders: list[str]) -> dict[str, Any]:
 
 def exposed_without_tls(listen: list[str]) -> list[str]:
     """The listen endpoints that other hosts can reach over a link without TLS."""
-    return [e for e in listen if endpoints.split(e)[0] != "tls" and not endpoints.is_loopback(e)]
+    return [e for e in listen if not endpoints.uses_tls(e) and not endpoints.is_loopback(e)]
 
 
 def add_tls_options(parser) -> None:
     """`--tls-ca`, `--tls-cert`, `--tls-key` of a bus client (watch, send)."""
-    parser.add_argument("--tls-ca", metavar="FILE", help="for tls/ endpoints: the CA certificate (PEM) that signed the cell's")
+    parser.add_argument("--tls-ca", metavar="FILE", help="for tls/ and quic/ endpoints: the CA certificate (PEM) that signed the cell's")
     parser.add_argument("--tls-cert", metavar="FILE",
                         help="this client's certificate (PEM), for cells with [bus.tls] mutual; its CN is what [bus] commanders list")
     parser.add_argument("--tls-key", metavar="FILE", help="the private key (PEM) of --tls-cert")
@@ -83,7 +83,7 @@ def client_tls(connect: list[str], ca: str | None, certificate: str | None, key:
                 check_pem_file(path)
             except ValueError as exc:
                 raise BadInput(f"{flag}: {exc}") from None
-    tls_endpoint = next((e for e in connect if e.startswith("tls/")), None)
+    tls_endpoint = next((e for e in connect if endpoints.uses_tls(e)), None)
     if tls_endpoint and not ca:
         raise BadInput(f"--connect {tls_endpoint}: needs --tls-ca FILE, the CA certificate that signed the cell's")
     if not (ca or certificate):

@@ -67,6 +67,14 @@ def with_port(endpoint: str, port: int) -> str:
     return f"{proto}/{host}:{port}"
 
 
+ENCRYPTED = ("tls", "quic")
+"""The protocols zenoh runs over TLS; both take the `[bus.tls]` files (one TLS config in zenoh)."""
+
+
+def uses_tls(endpoint: str) -> bool:
+    return endpoint.split("/", 1)[0] in ENCRYPTED
+
+
 def is_loopback(endpoint: str) -> bool:
     _, host, _ = split(endpoint)
     return host in ("localhost", "::1") or host.startswith("127.")

@@ -133,9 +133,10 @@ def test_bus_tls_settings_are_checked_when_the_config_loads(pki, tmp_path, capsy
          "not a PEM file"),
         (['bus.listen=["tls/0.0.0.0:7447"]'], "bus", "needs bus.tls.ca, bus.tls.certificate, bus.tls.private_key"),
         (['bus.listen=["tls/0.0.0.0:7447"]', f"bus.tls.ca={ca}"], "bus", "needs bus.tls.certificate"),
+        (['bus.listen=["quic/0.0.0.0:7447"]'], "bus", "needs bus.tls.ca, bus.tls.certificate"),
         (['bus.connect=["tls/10.0.0.5:7447"]', f"bus.tls.ca={ca}"], "bus", "needs bus.tls.certificate"),
         ([f"bus.tls.certificate={cell.certificate}"], "bus", "certificate and private_key go together"),
-        (['bus.commanders=["operator"]'], "bus", "need a tls/ endpoint"),
+        (['bus.commanders=["operator"]'], "bus", "need a tls/ (or quic/) endpoint"),
         (['bus.commanders=[""]'], "bus.commanders", "certificate common name"),
     ]
     for overrides, key, says in cases:
@@ -152,7 +153,8 @@ def test_bus_tls_settings_are_checked_when_the_config_loads(pki, tmp_path, capsy
 
 def test_which_endpoints_expose_the_cell_without_tls():
     assert exposed_without_tls(["tcp/0.0.0.0:7447", "tcp/[::]:7447", "tcp/10.0.0.5:7447", "udp/0.0.0.0:7447",
-                                "tcp/127.0.0.1:7447", "tcp/localhost:7447", "tcp/[::1]:7447", "tls/0.0.0.0:7448"]) \
+                                "tcp/127.0.0.1:7447", "tcp/localhost:7447", "tcp/[::1]:7447", "tls/0.0.0.0:7448",
+                                "quic/0.0.0.0:7448"]) \
         == ["tcp/0.0.0.0:7447", "tcp/[::]:7447", "tcp/10.0.0.5:7447", "udp/0.0.0.0:7447"]
 
 
