@@ -13,8 +13,8 @@ from controller.pem import check_pem_file
 
 
 class BusTlsConfig(StrictModel):
-    """`[bus.tls]`: the PEM files of Zenoh's TLS, used by every `tls/` and `quic/` endpoint (docs/bus.md, Security).
-    A relative path is read from the current directory."""
+    """`[bus.tls]`: the PEM files of Zenoh's TLS, used by every `tls/` and `quic/` endpoint (docs/bus.md,
+    Security). A relative path is read from the current directory."""
 
     ca: str = ""
     """The certificate of the CA that signed the cells' and the clients' certificates: checks the node
@@ -76,8 +76,8 @@ class BusConfig(StrictModel):
     commanders: list[str] = []
     """Certificate common names (CN) of the peers that may query `graspcell/*/cmd`; every other peer's
     command is dropped by Zenoh's access control, while any peer that may connect can still subscribe.
-    Needs a `tls/` (or `quic/`) endpoint and `[bus.tls] mutual`. `[]` (default): no access control, any peer that
-    reaches the bus may command."""
+    Needs a `tls/` (or `quic/`) endpoint and `[bus.tls] mutual`. `[]` (default): no access control, any
+    peer that reaches the bus may command."""
 
     @field_validator("listen", "connect")
     @classmethod

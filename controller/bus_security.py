@@ -67,9 +67,10 @@ def exposed_without_tls(listen: list[str]) -> list[str]:
 
 def add_tls_options(parser) -> None:
     """`--tls-ca`, `--tls-cert`, `--tls-key` of a bus client (watch, send)."""
-    parser.add_argument("--tls-ca", metavar="FILE", help="for tls/ and quic/ endpoints: the CA certificate (PEM) that signed the cell's")
-    parser.add_argument("--tls-cert", metavar="FILE",
-                        help="this client's certificate (PEM), for cells with [bus.tls] mutual; its CN is what [bus] commanders list")
+    parser.add_argument("--tls-ca", metavar="FILE",
+                        help="for tls/ and quic/ endpoints: the CA certificate (PEM) that signed the cell's")
+    parser.add_argument("--tls-cert", metavar="FILE", help="this client's certificate (PEM), for cells with "
+                                                           "[bus.tls] mutual; its CN is what [bus] commanders list")
     parser.add_argument("--tls-key", metavar="FILE", help="the private key (PEM) of --tls-cert")
 
 

@@ -199,7 +199,6 @@ def _bus_client(args: argparse.Namespace) -> int:
     from controller import logs
     from controller.endpoints import DEFAULT_HUB, check_endpoint
     from adapters.core.errors import BadInput
-
     from controller.bus_security import client_tls
 
     logs.configure("console", args.log_level)
