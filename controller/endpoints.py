@@ -42,14 +42,14 @@ def split(text: str) -> tuple[str, str, int]:
 
 
 def port_taken(endpoint: str) -> bool:
-    """Whether a TCP listener already holds this endpoint's port (another cell on this host).
+    """Whether a TCP listener already holds this tcp/ or tls/ endpoint's port (another cell on this host).
 
     SO_REUSEADDR makes the probe ignore connections lingering in TIME_WAIT, so only a live listener
     counts; a race with a cell starting at the same moment is still possible and surfaces as a
     one-line BusError when the session opens.
     """
     proto, host, port = split(endpoint)
-    if proto != "tcp" or port == 0:
+    if proto not in ("tcp", "tls") or port == 0:   # tls/ runs over a TCP listener too
         return False
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
     with socket.socket(family, socket.SOCK_STREAM) as probe:
@@ -65,6 +65,14 @@ def with_port(endpoint: str, port: int) -> str:
     proto, host, _ = split(endpoint)
     host = f"[{host}]" if ":" in host else host
     return f"{proto}/{host}:{port}"
+
+
+ENCRYPTED = ("tls", "quic")
+"""The protocols zenoh runs over TLS; both take the `[bus.tls]` files (one TLS config in zenoh)."""
+
+
+def uses_tls(endpoint: str) -> bool:
+    return endpoint.split("/", 1)[0] in ENCRYPTED
 
 
 def is_loopback(endpoint: str) -> bool:

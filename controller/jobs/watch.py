@@ -3,6 +3,7 @@
     graspcell watch                         # live table of every cell on the local hub
     graspcell watch --cell cell0 --format json | jq .state
     graspcell watch --connect tcp/10.0.0.5:7447 --for 60
+    graspcell watch --connect tls/10.0.0.5:7447 --tls-ca ca.pem --tls-cert me.pem --tls-key me.key
 
 `table` redraws a rich table (state, trial, attempt, gripper, policy, the last outcomes, the running
 summary, alive or gone); `json` prints every message as one JSON line, plus a `graspcell.presence/1`
@@ -53,8 +54,9 @@ def _newer(message: dict[str, Any], current: dict[str, Any] | None) -> bool:
 
 def watch(*, connect: list[str], cell: str | None = None, fmt: str = "table", mode: str = "client",
           duration_s: float | None = None, count: int | None = None, out=None, width: int | None = None,
-          on_ready: Callable[[], None] | None = None) -> int:
-    """Runs until Ctrl-C, `duration_s` or `count` messages printed; returns how many it printed."""
+          on_ready: Callable[[], None] | None = None, tls=None) -> int:
+    """Runs until Ctrl-C, `duration_s` or `count` messages printed; returns how many it printed. `tls`
+    from `bus_security.client_tls`."""
     from controller.bus import BusSession, client_plan, keys
 
     out = out or sys.stdout
@@ -62,7 +64,7 @@ def watch(*, connect: list[str], cell: str | None = None, fmt: str = "table", mo
     target = cell or "*"
     views: dict[str, CellView] = {}
     printed = 0
-    with BusSession.open(client_plan(connect, mode), name="watch") as bus:
+    with BusSession.open(client_plan(connect, mode, tls=tls), name="watch") as bus:
         bus.subscriber(keys.status(target), lambda s: _queue_payload(inbox, s.payload.to_bytes()))
         bus.liveliness_subscriber(keys.alive(target), lambda s: inbox.put(_presence(s)))
         for reply in bus.session.get(keys.status(target), timeout=2.0):   # the caches: last state, summary
