@@ -60,6 +60,20 @@ class keys:
         return f"{ROOT}/{cell}/camera/rgb"
 
     @staticmethod
+    def quality(cell: str) -> str:
+        """The grasp-quality overlay of the frame on `camera/rgb` (PNG; [bus] publish_maps)."""
+        return f"{ROOT}/{cell}/camera/quality"
+
+    @staticmethod
+    def verify_views(cell: str) -> str:
+        """The verify step's views before the grasp and after the lift, side by side (PNG)."""
+        return f"{ROOT}/{cell}/camera/verify"
+
+    @staticmethod
+    def camera(cell: str = "*") -> str:
+        return f"{ROOT}/{cell}/camera/**"
+
+    @staticmethod
     def cmd(cell: str) -> str:
         return f"{ROOT}/{cell}/cmd"
 
@@ -176,8 +190,9 @@ class Publisher:
         else:
             self._pub.put(payload)
 
-    def put_bytes(self, payload: bytes, encoding: str) -> None:
-        self._pub.put(payload, encoding=zenoh.Encoding(encoding))
+    def put_bytes(self, payload: bytes, encoding: str, attachment: bytes | None = None) -> None:
+        """Raw bytes (an image); `attachment`: what describes them (a JSON object), in the same sample."""
+        self._pub.put(payload, encoding=zenoh.Encoding(encoding), attachment=attachment)
 
 
 class BusSession:

@@ -36,9 +36,18 @@ class BusConfig(StrictModel):
     """At start, when peers are connected, wait up to this long for a subscriber to the state key so a
     watcher that started first sees the first transition (late joiners get the cache anyway)."""
     publish_frames: bool = False
-    """Publish each observed frame on `graspcell/<cell>/camera/rgb` (JPEG, may be dropped under load)."""
+    """Publish the observed frames on `graspcell/<cell>/camera/rgb` (JPEG, the chosen grasp in its
+    attachment) and the verify views on `camera/verify` (PNG): encoded off the cycle's thread, at most
+    `frame_rate_hz`, dropped when the encoder is busy (docs/bus.md#frames-and-maps)."""
+    publish_maps: bool = False
+    """Publish the policy's grasp-quality map (fcn) as an overlay of the frame on `camera/quality`
+    (PNG, best angle per cell), under the same limits."""
     frame_quality: int = Field(default=80, ge=10, le=100)
     """JPEG quality of the published frames."""
+    frame_width: int = Field(default=640, ge=0, le=8192)
+    """Width the published frames and maps are scaled down to (0: as captured)."""
+    frame_rate_hz: float = Field(default=2.0, gt=0, le=100)
+    """At most this many frames (and maps) a second; the observations between are not published."""
     model_dirs: list[str] = ["models"]
     """Directories a `policy` command may take a `model` from (symlinks and `..` resolved first); the
     directory of the configured `[policy] model` is allowed as well. A relative directory is looked up

@@ -90,7 +90,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         return _train(args)
     if args.verb == "eval":
         return _eval(args)
-    if args.verb in ("watch", "send"):
+    if args.verb in ("watch", "send", "dashboard"):
         return _bus_client(args)
     raise AssertionError(args.verb)
 
@@ -188,6 +188,9 @@ def _bus_client_parsers(sub) -> None:
     send.add_argument("args", nargs="*", metavar="ARGS")
     send.add_argument("--timeout", type=float, default=5.0, metavar="S", help="wait at most S seconds (default: 5)")
     bus_options(send)
+    from controller import cli_dashboard
+
+    cli_dashboard.add_parser(sub, bus_options)
 
 
 def _bus_client(args: argparse.Namespace) -> int:
@@ -204,6 +207,10 @@ def _bus_client(args: argparse.Namespace) -> int:
             check_endpoint(endpoint)
         except ValueError as exc:
             raise BadInput(f"--connect: {exc}") from None
+    if args.verb == "dashboard":
+        from controller import cli_dashboard
+
+        return cli_dashboard.run(args, connect)
     if args.verb == "watch":
         from controller.jobs.watch import watch
 

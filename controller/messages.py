@@ -23,6 +23,10 @@ SUMMARY = "graspcell.summary/1"
 REPLY = "graspcell.reply/1"
 INFO = "graspcell.info/1"
 PRESENCE = "graspcell.presence/1"   # what `watch --format json` prints when a cell joins or leaves
+# the descriptions of published pictures, in each image sample's attachment (docs/bus.md#frames-and-maps)
+FRAME = "graspcell.frame/1"
+QUALITY = "graspcell.quality/1"
+VERIFY = "graspcell.verify/1"
 SCHEMAS = (STATE, ATTEMPT, SUMMARY, REPLY, INFO)
 
 REQUIRED: dict[str, tuple[str, ...]] = {

@@ -180,12 +180,13 @@ class Runner:
         start = time.perf_counter()
         choice = self.memory.choose(done[0].grasps, self.cfg.cycle.top_k, self._rng)
         t_c = done[0].t_c_s + time.perf_counter() - start
+        quality = done[0].quality   # passed on for listeners that show it (the frame publisher)
         if choice is None:
-            self.machine.send("no_grasp", t_c_s=t_c)
+            self.machine.send("no_grasp", t_c_s=t_c, quality=quality)
             return
         grasp, rank = choice
         self._chosen = ChosenGrasp(grasp, self._target(grasp, obs), rank)
-        self.machine.send("planned", grasp=self._chosen, t_c_s=t_c)
+        self.machine.send("planned", grasp=self._chosen, t_c_s=t_c, quality=quality)
 
     def _do_approach(self) -> None:
         world = self.cell.world
@@ -217,12 +218,13 @@ class Runner:
             return
         after, width, truth = done
         verdict = self.verifier.decide(gripper.profile, width, self._baseline, after)
+        views = (self._baseline, after)   # what the verdict looked at, for listeners that show it
         if verdict.ok:
             self.memory.clear()
-            self.machine.send("verified_ok", verdict=verdict.as_dict(), truth=truth)
+            self.machine.send("verified_ok", verdict=verdict.as_dict(), truth=truth, views=views)
         else:
             self.memory.remember(self._chosen.grasp)
-            self.machine.send("verified_empty", verdict=verdict.as_dict(), truth=truth)
+            self.machine.send("verified_empty", verdict=verdict.as_dict(), truth=truth, views=views)
 
     def _do_place(self) -> None:
         world = self.cell.world

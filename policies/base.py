@@ -57,9 +57,21 @@ def tool_target(grasp: Grasp, observation: Observation, pick_height_m: float | N
 
 
 @dataclass(frozen=True)
+class QualityMap:
+    """What a dense policy thought of every place in the frame it ranked: `scores[k, i, j]` is the
+    success probability of closing along angle bin k (policies/angles.py) at frame pixel
+    (us[j], vs[i]). Only shown (the dashboard's overlay), never used to choose."""
+
+    scores: np.ndarray    # (n_angles, rows, cols)
+    us: np.ndarray        # (cols,) frame u of each column's centre
+    vs: np.ndarray        # (rows,) frame v of each row's centre
+
+
+@dataclass(frozen=True)
 class Plan:
     grasps: list[Grasp]   # best first
     t_c_s: float          # wall clock from image in hand to ranking done
+    quality: QualityMap | None = None   # the map behind the ranking, for policies that compute one
 
 
 class Policy(ABC):
@@ -69,6 +81,8 @@ class Policy(ABC):
     #: an upper bound that reads the simulator's ground truth (Observation.scene): the runner asks
     #: the world for it, and a world that has none (a real cell) refuses the policy
     needs_scene_truth: bool = False
+    #: the map the latest `rank()` computed (dense policies set it); `plan()` hands it on
+    last_quality: QualityMap | None = None
 
     def load(self) -> None:
         pass
@@ -76,7 +90,7 @@ class Policy(ABC):
     def plan(self, observation: Observation) -> Plan:
         start = time.perf_counter()
         grasps = self.rank(observation)
-        return Plan(grasps, time.perf_counter() - start)
+        return Plan(grasps, time.perf_counter() - start, self.last_quality)
 
     @abstractmethod
     def rank(self, observation: Observation) -> list[Grasp]:

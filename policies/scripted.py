@@ -5,7 +5,9 @@
     script = ["grasp", "grasp", "none", "error", "timeout"]   # one entry per plan, cycled
 
 `grasp` ranks `candidates` grasps (the same ones every time when `fixed`, so the failure memory can
-be exercised), `none` finds nothing, `error` raises, `timeout` blocks for `hang_s`.
+be exercised), `none` finds nothing, `error` raises, `timeout` blocks for `hang_s`. With
+`quality_map = true` it also hands on a made-up quality map (a bump around each candidate, its angle
+bin), as the fcn policy hands on its network's: what the dashboard's overlay shows, without torch.
 """
 
 from __future__ import annotations
@@ -15,11 +17,13 @@ import random
 import time
 from typing import Literal
 
+import numpy as np
 from pydantic import Field
 
 from adapters.core.config import CellContext
 from adapters.core.values import Observation
-from policies.base import Grasp, Policy
+from policies.angles import N_BINS, angle_to_bin
+from policies.base import Grasp, Policy, QualityMap
 from policies.config import PolicyConfig
 
 Entry = Literal["grasp", "none", "error", "timeout"]
@@ -32,6 +36,11 @@ class ScriptedPolicyConfig(PolicyConfig):
     fixed: bool = True
     """Rank the same candidates every time (off: new seeded-random ones each plan)."""
     hang_s: float = Field(default=60.0, gt=0)
+    quality_map: bool = False
+    """Hand on a made-up quality map with each plan (a bump around each candidate), for dry runs of the
+    dashboard's overlay and its benchmark."""
+    map_stride_px: int = Field(default=16, ge=2, le=512)
+    """Pixels between the map's cells."""
 
 
 class ScriptedPolicyError(Exception):
@@ -57,10 +66,13 @@ class ScriptedPolicy(Policy):
         if entry == "timeout":
             time.sleep(self.cfg.hang_s)
         if self.cfg.fixed and self._fixed is not None:
-            return self._fixed
-        grasps = self._draw(observation)
+            grasps = self._fixed
+        else:
+            grasps = self._draw(observation)
         if self.cfg.fixed:
             self._fixed = grasps
+        if self.cfg.quality_map:
+            self.last_quality = bumps(grasps, observation.search_region, self.cfg.map_stride_px)
         return grasps
 
     def _draw(self, observation: Observation) -> list[Grasp]:
@@ -72,3 +84,17 @@ class ScriptedPolicy(Policy):
             for i in range(n)
         ]
         return grasps
+
+
+def bumps(grasps: list[Grasp], region: tuple[int, int, int, int], stride_px: int) -> QualityMap:
+    """A quality map over `region` with a bump of height `score` around each grasp, in its angle bin."""
+    u0, v0, u1, v1 = region
+    us = np.arange(u0 + stride_px / 2, u1, stride_px, dtype=np.float32)
+    vs = np.arange(v0 + stride_px / 2, v1, stride_px, dtype=np.float32)
+    scores = np.zeros((N_BINS, len(vs), len(us)), np.float32)
+    sigma = 2.0 * stride_px
+    for g in grasps:
+        bump = np.exp(-((us[None, :] - g.u) ** 2 + (vs[:, None] - g.v) ** 2) / (2 * sigma ** 2)) * g.score
+        k = angle_to_bin(g.angle)
+        scores[k] = np.maximum(scores[k], bump)
+    return QualityMap(scores, us, vs)

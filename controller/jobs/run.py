@@ -66,6 +66,10 @@ def run_job(cfg: Config, *, trials: int | None = None, forever: bool = False, ou
                 from controller.listeners.bus import BusPublisher
 
                 all_listeners.append(BusPublisher(bus, cfg, commands))
+                if cfg.bus.publish_frames or cfg.bus.publish_maps:
+                    from controller.listeners.frames import FramePublisher
+
+                    all_listeners.append(FramePublisher(bus, cfg))
             with Cell(cfg) as cell:
                 # only tallies in memory: records and trial summaries are the journal's (or, without
                 # --out, nobody's)

@@ -45,29 +45,38 @@ def parse_args(words: list[str]) -> dict[str, Any]:
 def send(cell: str, command: str, args: dict[str, Any], *, connect: list[str], mode: str = "client",
          timeout_s: float = 5.0) -> dict[str, Any]:
     """The cell's reply (a graspcell.reply/1 or, for `info`, graspcell.info/1 message)."""
-    from controller.bus import BusSession, client_plan, keys
+    from controller.bus import BusSession, client_plan
 
     if not re.match(CELL_ID_PATTERN, cell):
         raise BadInput(f"CELL '{cell}': a cell id is letters, digits, '-' and '_'")
     if command not in COMMANDS and command != "info":
         raise CommandError(f"COMMAND '{command}': unknown; known: {', '.join(COMMANDS)}, info")
+    with BusSession.open(client_plan(connect, mode, timeout_s), name="send") as bus:
+        return ask(bus.session, cell, command, args, timeout_s=timeout_s, where=", ".join(connect))
+
+
+def ask(session, cell: str, command: str, args: dict[str, Any], *, timeout_s: float = 5.0,
+        where: str = "the bus") -> dict[str, Any]:
+    """One command (or `info`) to `cell` over an open zenoh session; its reply, decoded. BusError when
+    no cell answers. Also what the dashboard's buttons go through (controller/dashboard/feed.py)."""
+    from controller.bus import keys
+
     key = keys.info(cell) if command == "info" else keys.cmd(cell)
     payload = None if command == "info" else json.dumps({"command": command, "args": args})
-    with BusSession.open(client_plan(connect, mode, timeout_s), name="send") as bus:
-        querier = bus.session.declare_querier(key, timeout=timeout_s)
-        try:
-            # Declarations propagate asynchronously: a query sent before the cell's queryable is
-            # known here gets no reply at all, so wait (bounded) for it to match.
-            deadline = time.monotonic() + timeout_s
-            while not querier.matching_status.matching:
-                if time.monotonic() >= deadline:
-                    raise BusError(f"no cell '{cell}' on the bus at {', '.join(connect)} within {timeout_s:g} s; "
-                                   "is `graspcell run` running (with [bus] enabled)?")
-                time.sleep(0.005)
-            for reply in querier.get(payload=payload):
-                if reply.ok is not None:
-                    return json.loads(reply.ok.payload.to_string())
-                raise BusError(f"cell '{cell}': {reply.err.payload.to_string()}")
-        finally:
-            querier.undeclare()
+    querier = session.declare_querier(key, timeout=timeout_s)
+    try:
+        # Declarations propagate asynchronously: a query sent before the cell's queryable is
+        # known here gets no reply at all, so wait (bounded) for it to match.
+        deadline = time.monotonic() + timeout_s
+        while not querier.matching_status.matching:
+            if time.monotonic() >= deadline:
+                raise BusError(f"no cell '{cell}' on the bus at {where} within {timeout_s:g} s; "
+                               "is `graspcell run` running (with [bus] enabled)?")
+            time.sleep(0.005)
+        for reply in querier.get(payload=payload):
+            if reply.ok is not None:
+                return json.loads(reply.ok.payload.to_string())
+            raise BusError(f"cell '{cell}': {reply.err.payload.to_string()}")
+    finally:
+        querier.undeclare()
     raise BusError(f"cell '{cell}' did not reply within {timeout_s:g} s")

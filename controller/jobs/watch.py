@@ -64,7 +64,7 @@ def watch(*, connect: list[str], cell: str | None = None, fmt: str = "table", mo
     printed = 0
     with BusSession.open(client_plan(connect, mode), name="watch") as bus:
         bus.subscriber(keys.status(target), lambda s: _queue_payload(inbox, s.payload.to_bytes()))
-        bus.liveliness_subscriber(keys.alive(target), lambda s: inbox.put(_presence(s)))
+        bus.liveliness_subscriber(keys.alive(target), lambda s: inbox.put(presence_message(s)))
         for reply in bus.session.get(keys.status(target), timeout=2.0):   # the caches: last state, summary
             if reply.ok is not None:
                 _queue_payload(inbox, reply.ok.payload.to_bytes())
@@ -105,7 +105,7 @@ def _queue_payload(inbox: queue.SimpleQueue, payload: bytes) -> None:
         pass  # not a graspcell message: a reader ignores what it cannot read
 
 
-def _presence(sample) -> dict[str, Any]:
+def presence_message(sample) -> dict[str, Any]:
     import zenoh
 
     from controller.bus import keys

@@ -5,11 +5,12 @@
         runner = Runner(cell, listeners=[BusPublisher(bus, cfg, commands)], commands=commands)
         runner.run()
 
-On run start it declares the publishers, the `cmd` and `info` queryables, a queryable over
+On run start it declares the status publishers, the `cmd` and `info` queryables, a queryable over
 `status/**` that answers late joiners with the last message of each status key, and the liveliness
 token `alive`. Publishing happens on the runner thread, right after the transition it reports; the
 queryables answer on zenoh's threads and read only what the runner thread published: the last
 message of each key (under a lock) and the runner's latest `CycleView` (`commands.latest()`).
+Pictures (frames, quality maps, verify views) are another listener's: controller/listeners/frames.py.
 """
 
 from __future__ import annotations
@@ -59,8 +60,6 @@ class BusPublisher(CycleListener):
         c = self.cell
         for key in (keys.state(c), keys.attempt(c), keys.summary(c)):
             self._pubs[key] = self.bus.publisher(key, reliable=True)
-        if self.bus_cfg.publish_frames:
-            self._pubs[keys.frames(c)] = self.bus.publisher(keys.frames(c), reliable=False)
         self.bus.queryable(keys.cmd(c), self._on_cmd)
         self.bus.queryable(keys.info(c), self._on_info)
         self.bus.queryable(keys.status(c), self._on_status_query)
@@ -82,8 +81,6 @@ class BusPublisher(CycleListener):
 
     def on_transition(self, view: CycleView, event: str, source: str, target: str, data: dict[str, Any]) -> None:
         self._publish_state(view, event=event, prev=source, state=target)
-        if event == "observed" and keys.frames(self.cell) in self._pubs and "observation" in data:
-            self._publish_frame(data["observation"])
 
     def on_attempt(self, view: CycleView, record: dict[str, Any]) -> None:
         key = keys.attempt(self.cell)
@@ -112,17 +109,6 @@ class BusPublisher(CycleListener):
             if self._put_errors == 1:
                 log.error("bus publish failed", key=key, error=str(exc).splitlines()[0])
 
-    def _publish_frame(self, observation) -> None:
-        import cv2
-
-        bgr = cv2.cvtColor(observation.rgb, cv2.COLOR_RGB2BGR)
-        ok, jpeg = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, self.bus_cfg.frame_quality])
-        if ok:
-            try:
-                self._pubs[keys.frames(self.cell)].put_bytes(jpeg.tobytes(), "image/jpeg")
-            except zenoh.ZError:
-                self._put_errors += 1
-
     # ------------------------------------------------------------ queries in (zenoh threads)
     def _on_cmd(self, query: zenoh.Query) -> None:
         payload = query.payload.to_bytes() if query.payload is not None else None
@@ -140,8 +126,10 @@ class BusPublisher(CycleListener):
             self.cell, self.seq.next(key), config=self.commands.latest().cfg.to_dict(), versions=self._versions,
             keys={"state": keys.state(self.cell), "attempt": keys.attempt(self.cell),
                   "summary": keys.summary(self.cell), "frames": keys.frames(self.cell),
+                  "quality": keys.quality(self.cell), "verify": keys.verify_views(self.cell),
                   "cmd": keys.cmd(self.cell), "info": key, "alive": keys.alive(self.cell)},
-            pid=os.getpid(), started_t=self._started_t, publish_frames=self.bus_cfg.publish_frames)
+            pid=os.getpid(), started_t=self._started_t, publish_frames=self.bus_cfg.publish_frames,
+            publish_maps=self.bus_cfg.publish_maps)
         query.reply(key, msgs.encode(message), encoding=json_encoding(msgs.INFO))
 
     def _on_status_query(self, query: zenoh.Query) -> None:

@@ -23,7 +23,7 @@ from adapters.core.config import CellContext
 from adapters.core.values import Observation
 from adapters.core.errors import ModelFileError
 from policies.angles import N_BINS, bins_to_angles
-from policies.base import Grasp, Policy, open_fingers_inside
+from policies.base import Grasp, Policy, QualityMap, open_fingers_inside
 from policies.fcn.config import FcnPolicyConfig
 from policies.config import model_path
 from policies.fcn.checkpoint import load_model
@@ -100,6 +100,7 @@ class FcnPolicy(Policy):
 
     def rank(self, observation: Observation) -> list[Grasp]:
         probs, us, vs = self.success_map(observation)
+        self.last_quality = QualityMap(probs, us, vs)
         return ranked(probs.reshape(N_BINS, -1), *np.meshgrid(us, vs), observation, self.cfg.max_grasps,
                       self.cfg.inside_bin)
 

@@ -1,0 +1,75 @@
+"""`graspcell dashboard`: the cells on the bus, live in a browser (docs/dashboard.md).
+
+    graspcell dashboard                                   # http://127.0.0.1:8080/, cells via the local hub
+    graspcell dashboard --listen 127.0.0.1:0              # any free port (printed)
+    graspcell dashboard --connect tcp/10.0.0.5:7447       # cells reporting to a router elsewhere
+
+A bus client only: it subscribes and queries like `graspcell watch` and `send`; the cells do not know
+it exists. Ctrl-C ends it (exit 0).
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import threading
+
+DEFAULT_LISTEN = "127.0.0.1:8080"
+
+
+def add_parser(sub, bus_options) -> None:
+    d = sub.add_parser("dashboard", help="a live web page of every cell on the bus")
+    d.add_argument("--listen", default=DEFAULT_LISTEN, metavar="HOST:PORT",
+                   help=f"where the page is served (default: {DEFAULT_LISTEN}, loopback only; port 0: any free port)")
+    d.add_argument("--for", dest="duration", type=float, metavar="S", help="stop after S seconds (default: Ctrl-C)")
+    bus_options(d)
+
+
+def parse_listen(text: str) -> tuple[str, int]:
+    """HOST:PORT (IPv6 in brackets) -> (host, port); BadInput naming what is allowed."""
+    from adapters.core.errors import BadInput
+
+    m = re.fullmatch(r"\[([0-9A-Fa-f:.]+)\]:(\d{1,5})|([A-Za-z0-9.-]+):(\d{1,5})", text.strip())
+    if not m:
+        raise BadInput(f"--listen '{text[:60]}': expected HOST:PORT, e.g. 127.0.0.1:8080")
+    host, port = (m.group(1), m.group(2)) if m.group(1) else (m.group(3), m.group(4))
+    if int(port) > 65535:
+        raise BadInput(f"--listen '{text[:60]}': port {port} is past 65535")
+    return host, int(port)
+
+
+def run(args: argparse.Namespace, connect: list[str], out=None) -> int:
+    """Serve until Ctrl-C or `--for`; prints the page's address first."""
+    from adapters.core.errors import BadInput
+    from controller.dashboard.board import Board
+    from controller.dashboard.feed import Feed
+    from controller.dashboard.server import DashboardServer
+
+    out = out or sys.stdout
+    if args.duration is not None and args.duration <= 0:
+        raise BadInput(f"--for {args.duration}: must be positive")
+    address = parse_listen(args.listen)
+    board = Board()
+    try:
+        server = DashboardServer(address, board, None)
+    except OSError as exc:
+        raise BadInput(f"--listen {args.listen}: cannot listen there: {exc.strerror or exc}; pick another "
+                       "HOST:PORT (port 0: any free one)") from None
+    feed = server.feed = Feed(board, connect, mode=args.mode)
+    if address[0] not in ("127.0.0.1", "localhost", "::1"):
+        print(f"graspcell dashboard: listening on {args.listen}, beyond loopback: anyone who reaches it can "
+              "pause and stop the cells", file=sys.stderr)
+    feed.start()
+    serving = threading.Thread(target=server.serve_forever, name="dashboard-http", daemon=True)
+    serving.start()
+    print(f"graspcell dashboard: {server.url}  (cells via {', '.join(connect)})", file=out, flush=True)
+    try:
+        serving.join(args.duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.shutdown()
+        server.server_close()
+        feed.close()
+    return 0

@@ -1,0 +1,132 @@
+"""The dashboard's bus side: one client session, like `graspcell watch`'s, feeding a `Board`.
+
+    feed = Feed(board, connect=["tcp/127.0.0.1:7447"])
+    feed.start()                        # keeps trying until the bus answers; the page says so meanwhile
+    feed.command("cell0", "pause", {})  # the cell's graspcell.reply/1
+    feed.close()
+
+It subscribes to every cell's status streams and pictures and to their liveliness tokens, and asks
+the cells' caches for their last messages, so a dashboard started late shows each cell at once. The
+cells do not know it exists. A cell that is not up yet is not an error: the feed retries every
+second (a client session needs a peer to open), and the page shows that it waits.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import threading
+from typing import Any
+
+import structlog
+
+from adapters.core.errors import BusError
+from controller import messages as msgs
+from controller.dashboard.board import Board
+from controller.jobs.watch import presence_message
+
+log = structlog.get_logger("graspcell.dashboard")
+
+RETRY_S = 1.0
+_PICTURE_OF_KEY = {"rgb": msgs.FRAME, "quality": msgs.QUALITY, "verify": msgs.VERIFY}
+
+
+class Feed:
+    def __init__(self, board: Board, connect: list[str], mode: str = "client", command_timeout_s: float = 5.0):
+        self.board = board
+        self.connect = list(connect)
+        self.mode = mode
+        self.command_timeout_s = command_timeout_s
+        self._bus = None
+        self._closing = threading.Event()
+        self._opened = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    # ------------------------------------------------------------ lifecycle
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._open_loop, name="dashboard-feed", daemon=True)
+        self._thread.start()
+
+    def wait_open(self, timeout_s: float) -> bool:
+        return self._opened.wait(timeout_s)
+
+    def close(self) -> None:
+        self._closing.set()
+        if self._thread is not None:
+            self._thread.join(5.0)
+        if self._bus is not None:
+            self._bus.close()   # undeclares the subscribers: no hang at exit
+
+    def _open_loop(self) -> None:
+        from controller.bus import BusSession, SessionPlan
+
+        plan = SessionPlan(self.mode, [], self.connect, False, True, 1.0)
+        said = None
+        while not self._closing.is_set():
+            try:
+                bus = BusSession.open(plan, name="dashboard")
+            except BusError as exc:
+                if str(exc) != said:
+                    said = str(exc)
+                    log.warning("waiting for the bus", error=said)
+                    self.board.set_bus("waiting", connect=self.connect, error=said)
+                self._closing.wait(RETRY_S)
+                continue
+            if self._closing.is_set():
+                bus.close()
+                return
+            self._bus = bus
+            self._declare(bus)
+            self.board.set_bus("connected", connect=self.connect)
+            log.info("dashboard on the bus", connect=self.connect, mode=self.mode)
+            self._opened.set()
+            return
+
+    def _declare(self, bus) -> None:
+        from controller.bus import keys
+
+        bus.subscriber(keys.status(), lambda s: self._status(s.payload.to_bytes()))
+        bus.subscriber(keys.camera(), self._picture)
+        bus.liveliness_subscriber(keys.alive(), lambda s: self.board.take(presence_message(s)))
+        for reply in bus.session.get(keys.status(), timeout=2.0):   # the caches: each cell's last messages
+            if reply.ok is not None:
+                self._status(reply.ok.payload.to_bytes())
+
+    # ------------------------------------------------------------ in (zenoh threads)
+    def _status(self, payload: bytes) -> None:
+        try:
+            self.board.take(msgs.decode(payload))
+        except ValueError:
+            pass   # not a graspcell message: a reader ignores what it cannot read
+
+    def _picture(self, sample) -> None:
+        from controller.bus import keys
+
+        key = str(sample.key_expr)
+        schema = _PICTURE_OF_KEY.get(key.rsplit("/", 1)[-1])
+        cell = keys.cell_of(key)
+        if schema is None or cell is None:
+            return
+        described: dict[str, Any] = {}
+        if sample.attachment is not None:
+            try:
+                described = json.loads(sample.attachment.to_bytes())
+            except ValueError:
+                described = {}
+        if not isinstance(described, dict):
+            described = {}
+        mime = str(sample.encoding).split(";")[0]
+        if mime not in ("image/jpeg", "image/png"):
+            mime = "image/jpeg" if schema == msgs.FRAME else "image/png"
+        data = base64.b64encode(sample.payload.to_bytes()).decode("ascii")
+        self.board.take({**described, "schema": schema, "cell": cell, "src": f"data:{mime};base64,{data}"})
+
+    # ------------------------------------------------------------ out (the page's buttons)
+    def command(self, cell: str, command: str, args: dict[str, Any]) -> dict[str, Any]:
+        """The cell's reply; BusError when the bus is not up or the cell does not answer."""
+        from controller.jobs.send import ask
+
+        if self._bus is None:
+            raise BusError(f"not connected to the bus yet ({', '.join(self.connect)})")
+        return ask(self._bus.session, cell, command, args, timeout_s=self.command_timeout_s,
+                   where=", ".join(self.connect))

@@ -1,0 +1,277 @@
+// graspcell dashboard: one card per cell, fed by the server's event stream (/api/events); the
+// buttons POST the contract's commands to /api/cells/CELL/cmd and show the cell's reply.
+// Plain DOM and SVG, no library: the page works with no internet.
+"use strict";
+
+const STATE = "graspcell.state/1", ATTEMPT = "graspcell.attempt/1", SUMMARY = "graspcell.summary/1",
+      PRESENCE = "graspcell.presence/1", FRAME = "graspcell.frame/1", QUALITY = "graspcell.quality/1",
+      VERIFY = "graspcell.verify/1", DASHBOARD = "graspcell.dashboard/1";
+// where each state of the pick cycle sits in the diagram (viewBox 560 x 250); the edges come from
+// the machine's declaration (/api/machine), so a new transition shows without touching this
+const LAYOUT = { idle: [45, 40], observe: [150, 40], plan: [255, 40], approach: [360, 40], close: [480, 40],
+                 lift: [480, 125], verify: [360, 125], place: [255, 125], paused: [150, 125], done: [45, 125],
+                 reset: [255, 210], fault: [480, 210] };
+const BOX = [80, 26];
+const SVG = "http://www.w3.org/2000/svg";
+const cells = new Map();
+let machine = { states: [], transitions: [] }, options = { grippers: [], policies: [] };
+// bus message -> DOM update, for benchmarks/dashboard_latency.py: [seq, message t, applied t, painted t]
+window.graspcellTimings = [];
+
+function now_s() { return (performance.timeOrigin + performance.now()) / 1000; }
+function el(parent, sel) { return parent.querySelector(sel); }
+function svg(tag, attrs, parent) {
+  const e = document.createElementNS(SVG, tag);
+  for (const [k, v] of Object.entries(attrs || {})) e.setAttribute(k, v);
+  if (parent) parent.appendChild(e);
+  return e;
+}
+function fmt(x, digits) { return typeof x === "number" && isFinite(x) ? x.toFixed(digits) : "—"; }
+
+// ---------------------------------------------------------------- a cell's card
+function card(name) {
+  let c = cells.get(name);
+  if (c) return c;
+  const node = document.getElementById("card").content.firstElementChild.cloneNode(true);
+  node.dataset.cell = name;
+  el(node, ".name").textContent = name;
+  c = { name, node, attempts: [], transitions: [], frame: null, quality: null, lastState: null };
+  cells.set(name, c);
+  drawDiagram(c);
+  fillControls(c);
+  const main = document.getElementById("cells");
+  document.getElementById("empty").hidden = true;
+  const after = [...cells.keys()].sort().find(n => n > name);
+  main.insertBefore(node, after ? cells.get(after).node : null);
+  el(node, ".show-map").addEventListener("change", () => showQuality(c));
+  return c;
+}
+
+function drawDiagram(c) {
+  const d = el(c.node, ".diagram");
+  const defs = svg("defs", {}, d);
+  const m = svg("marker", { id: "arrow", viewBox: "0 0 8 8", refX: 7, refY: 4, markerWidth: 6, markerHeight: 6,
+                            orient: "auto-start-reverse" }, defs);
+  svg("path", { d: "M0,0 L8,4 L0,8 z", fill: "#9ca3af" }, m);
+  c.edges = new Map();
+  const pairs = new Set(machine.transitions.map(([s, t]) => s + ">" + t));
+  for (const [s, t, ev] of machine.transitions) {
+    const key = s + ">" + t;
+    if (c.edges.has(key) || !LAYOUT[s] || !LAYOUT[t]) continue;
+    const [x1, y1, x2, y2] = clip(LAYOUT[s], LAYOUT[t], pairs.has(t + ">" + s) ? 5 : 0);
+    const minor = t === "fault" || t === "done" || (s === "fault" && t === "reset");
+    const line = svg("line", { x1, y1, x2, y2, class: "edge" + (minor ? " minor" : "") }, d);
+    svg("title", {}, line).textContent = `${s} → ${t}: ${ev}`;
+    c.edges.set(key, line);
+  }
+  c.nodes = new Map();
+  for (const s of machine.states) {
+    const at = LAYOUT[s];
+    if (!at) continue;
+    const g = svg("g", { class: "node" + (machine.safe_points.includes(s) ? " safe" : ""), "data-state": s }, d);
+    svg("rect", { x: at[0] - BOX[0] / 2, y: at[1] - BOX[1] / 2, width: BOX[0], height: BOX[1] }, g);
+    svg("text", { x: at[0], y: at[1] }, g).textContent = s;
+    c.nodes.set(s, g);
+  }
+}
+
+// the segment between two boxes' borders, shifted sideways by `off` (two-way pairs stay apart)
+function clip(a, b, off) {
+  const dx = b[0] - a[0], dy = b[1] - a[1], len = Math.hypot(dx, dy) || 1;
+  const nx = -dy / len * off, ny = dx / len * off;
+  const t = Math.min(BOX[0] / 2 / Math.abs(dx || 1e-9), BOX[1] / 2 / Math.abs(dy || 1e-9)) + 0.02;
+  return [a[0] + dx * t + nx, a[1] + dy * t + ny, b[0] - dx * t + nx, b[1] - dy * t + ny];
+}
+
+function fillControls(c) {
+  const g = el(c.node, "select.gripper"), p = el(c.node, "select.policy");
+  for (const name of options.grippers) g.add(new Option(name, name));
+  for (const name of options.policies) p.add(new Option(name, name));
+  for (const b of c.node.querySelectorAll("button[data-command]")) {
+    b.addEventListener("click", () => send(c, b.dataset.command));
+  }
+}
+
+async function send(c, command) {
+  const args = {};
+  if (command === "gripper") args.name = el(c.node, "select.gripper").value;
+  if (command === "policy") {
+    args.name = el(c.node, "select.policy").value;
+    const model = el(c.node, "input.model").value.trim();
+    if (model) args.model = model;
+  }
+  const out = el(c.node, ".reply");
+  out.className = "reply";
+  out.textContent = `${command}…`;
+  try {
+    const r = await fetch(`/api/cells/${encodeURIComponent(c.name)}/cmd`, {
+      method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify({ command, args }) });
+    const reply = await r.json();
+    out.className = "reply " + (reply.ok ? "ok" : "bad");
+    out.textContent = reply.ok
+      ? `${command}: ok` + (reply.applies ? `, applies ${reply.applies}` : "") + (reply.state ? ` (state ${reply.state})` : "")
+      : `${command}: ${reply.error}`;
+  } catch (e) {
+    out.className = "reply bad";
+    out.textContent = `${command}: the dashboard server did not answer (${e})`;
+  }
+}
+
+// ---------------------------------------------------------------- what comes in
+function onState(c, m) {
+  el(c.node, ".state-name").textContent = m.state;
+  el(c.node, ".where").textContent = `trial ${m.trial ?? "—"} · attempt ${m.attempt ?? "—"} · ${m.gripper} · ${m.policy}`;
+  for (const [s, g] of c.nodes) g.classList.toggle("lit", s === m.state);
+  if (m.prev && m.prev !== m.state) {
+    const edge = c.edges.get(m.prev + ">" + m.state);
+    if (edge) {
+      for (const e of c.edges.values()) e.classList.remove("taken");
+      edge.classList.add("taken");
+    }
+  }
+  const line = m.prev ? `${m.prev} → ${m.state}  (${m.event})` : `${m.state}  (${m.event})`;
+  const pending = Object.keys(m.pending || {});
+  c.transitions.unshift(line + (pending.length ? `  pending: ${pending.join(", ")}` : ""));
+  c.transitions.length = Math.min(c.transitions.length, 4);
+  el(c.node, ".transitions").replaceChildren(...c.transitions.map(t => Object.assign(document.createElement("li"), { textContent: t })));
+  const applied = now_s();
+  const timing = [m.seq, m.t, applied, null];
+  window.graspcellTimings.push(timing);
+  if (window.graspcellTimings.length > 2000) window.graspcellTimings.shift();
+  requestAnimationFrame(() => { timing[3] = now_s(); });
+}
+
+function onSummary(c, m) {
+  const q = (cls, text) => { el(c.node, cls).textContent = text; };
+  q(".s-attempts", `${m.attempts} (${m.successes} ok)`);
+  const ci = m.success_rate_ci95;
+  q(".s-rate", `${fmt(100 * m.success_rate, 0)}%` + (ci ? ` [${fmt(100 * ci[0], 0)}, ${fmt(100 * ci[1], 0)}]` : ""));
+  q(".s-tc", m.mean_t_c_s == null ? "—" : `${fmt(1000 * m.mean_t_c_s, 1)} ms`);
+  q(".s-te", m.mean_t_e_s == null ? "—" : `${fmt(m.mean_t_e_s, 2)} s`);
+  q(".s-mpph", fmt(m.mpph, 0));
+  q(".s-left", m.objects_left ?? "—");
+  q(".s-trial", m.trial);
+  q(".s-end", m.done ? m.reason : "running");
+}
+
+function onAttempt(c, m) {
+  c.attempts.push({ success: !!m.success, outcome: m.outcome, attempt: m.attempt });
+  if (c.attempts.length > 300) c.attempts.shift();
+  const strip = el(c.node, ".strip");
+  const s = document.createElement("span");
+  s.className = "o-" + m.outcome;
+  s.title = `attempt ${m.attempt}: ${m.outcome}`;
+  strip.appendChild(s);
+  while (strip.children.length > 40) strip.firstChild.remove();
+  plot(c);
+}
+
+function plot(c) {
+  const p = el(c.node, ".plot");
+  const n = c.attempts.length, W = 300, H = 90;
+  const x = i => (n <= 1 ? W : (i / (n - 1)) * W), y = r => H - 4 - r * (H - 8);
+  let ok = 0;
+  const cum = [], roll = [];
+  c.attempts.forEach((a, i) => {
+    ok += a.success;
+    cum.push(`${x(i).toFixed(1)},${y(ok / (i + 1)).toFixed(1)}`);
+    const w = c.attempts.slice(Math.max(0, i - 19), i + 1);
+    roll.push(`${x(i).toFixed(1)},${y(w.filter(v => v.success).length / w.length).toFixed(1)}`);
+  });
+  p.replaceChildren();
+  for (const r of [0, 0.5, 1]) svg("line", { x1: 0, x2: W, y1: y(r), y2: y(r), class: "grid" }, p);
+  svg("polyline", { points: roll.join(" "), class: "roll" }, p);
+  svg("polyline", { points: cum.join(" "), class: "cum" }, p);
+}
+
+function onFrame(c, m) {
+  c.frame = m;
+  const img = el(c.node, "img.frame");
+  img.src = m.src;
+  img.hidden = false;
+  el(c.node, ".no-frame").hidden = true;
+  const g = el(c.node, "svg.grasp");
+  g.setAttribute("viewBox", `0 0 ${m.width} ${m.height}`);
+  g.replaceChildren();
+  const s = m.scale || 1;
+  if (m.bin_region) {
+    const [u0, v0, u1, v1] = m.bin_region;
+    svg("rect", { x: u0 * s, y: v0 * s, width: (u1 - u0) * s, height: (v1 - v0) * s, fill: "none",
+                  stroke: "#fff", "stroke-dasharray": "6 4", "stroke-opacity": 0.7 }, g);
+  }
+  if (m.grasp) drawGrasp(g, m.grasp, s, m.width);
+  el(c.node, ".frame-info").textContent =
+    `frame ${m.frame_id} · ${m.event}` + (m.grasp ? ` · grasp score ${fmt(m.grasp.score, 2)}` : " · no grasp");
+  showQuality(c);
+}
+
+// the chosen grasp: its centre, the closing line across the open fingers' span, a jaw at each end
+function drawGrasp(g, grasp, s, width) {
+  const u = grasp.u_px * s, v = grasp.v_px * s, a = grasp.angle_rad;
+  // the open fingers' span when the cell knows it, else a tenth of the frame
+  const half = (grasp.opening_px ? grasp.opening_px * s : width / 10) / 2, jaw = Math.max(4, half * 0.3);
+  const ca = Math.cos(a), sa = Math.sin(a), w = Math.max(2, width / 220);
+  const ends = [[u - ca * half, v - sa * half], [u + ca * half, v + sa * half]];
+  svg("line", { x1: ends[0][0], y1: ends[0][1], x2: ends[1][0], y2: ends[1][1], stroke: "#ff2d55", "stroke-width": w }, g);
+  for (const [ex, ey] of ends) {
+    svg("line", { x1: ex + sa * jaw, y1: ey - ca * jaw, x2: ex - sa * jaw, y2: ey + ca * jaw,
+                  stroke: "#ff2d55", "stroke-width": 2 * w, "stroke-linecap": "round" }, g);
+  }
+  svg("circle", { cx: u, cy: v, r: 2 * w, fill: "#ff2d55", stroke: "#fff", "stroke-width": w / 2 }, g);
+}
+
+function onQuality(c, m) { c.quality = m; showQuality(c); }
+
+function showQuality(c) {
+  const img = el(c.node, "img.overlay"), q = c.quality, f = c.frame;
+  const matches = q && (!f || q.frame_seq == null || q.frame_seq === f.seq);
+  if (matches && img.getAttribute("src") !== q.src) img.src = q.src;
+  img.hidden = !(matches && el(c.node, ".show-map").checked);
+}
+
+function onVerify(c, m) {
+  el(c.node, ".verify-img").src = m.src;
+  el(c.node, ".verify-info").textContent =
+    `verify, attempt ${m.attempt}: before the grasp | after the lift → ${m.success ? "held" : "empty"}`;
+}
+
+function onPresence(c, m) {
+  const a = el(c.node, ".alive");
+  a.textContent = m.alive ? "alive" : "gone";
+  a.className = "alive " + (m.alive ? "yes" : "no");
+  c.node.classList.toggle("gone", !m.alive);
+}
+
+function setBus(m) {
+  const b = document.getElementById("bus");
+  b.className = "bus " + m.bus;
+  b.textContent = m.bus === "connected" ? `bus: ${m.connect.join(", ")}`
+    : m.bus === "waiting" ? `waiting for the bus: ${m.error}` : m.bus;
+}
+
+const HANDLERS = { [STATE]: onState, [SUMMARY]: onSummary, [ATTEMPT]: onAttempt, [FRAME]: onFrame,
+                   [QUALITY]: onQuality, [VERIFY]: onVerify, [PRESENCE]: onPresence };
+
+function handle(m) {
+  if (m.schema === DASHBOARD) return setBus(m);
+  const h = HANDLERS[m.schema];
+  if (h && typeof m.cell === "string") h(card(m.cell), m);
+}
+
+function connect() {
+  const es = new EventSource("/api/events");
+  // each (re)connection starts with the server's replay of every cell: start the cards afresh
+  es.onopen = () => { for (const c of cells.values()) c.node.remove(); cells.clear(); };
+  es.onmessage = e => handle(JSON.parse(e.data));
+  es.onerror = () => {
+    const b = document.getElementById("bus");
+    b.className = "bus lost";
+    b.textContent = "dashboard server lost; retrying…";
+  };
+}
+
+async function start() {
+  [machine, options] = await Promise.all(["/api/machine", "/api/options"].map(u => fetch(u).then(r => r.json())));
+  connect();
+}
+start();

@@ -1,0 +1,115 @@
+"""The pictures the cell publishes for people to look at: the frame as JPEG, the grasp-quality map as
+a transparent PNG overlay of that frame, the verify views side by side. Pure numpy and OpenCV, no bus.
+
+    small, scale = scaled(obs.rgb, 640)            # scale: published pixels per captured pixel
+    jpeg(small, quality=80)
+    png(quality_overlay(plan.quality, small.shape[1], small.shape[0], scale), alpha=True)
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from policies.angles import bins_to_angles
+from policies.base import QualityMap
+
+MIN_MARK_PX = 6
+"""The smallest cell spacing, in published pixels, at which every cell gets its angle mark; denser
+maps mark every n-th cell so the marks stay readable."""
+
+
+def scaled(rgb: np.ndarray, width: int) -> tuple[np.ndarray, float]:
+    """`rgb` scaled down to `width` pixels wide (never up; 0: as it is), and the scale applied."""
+    w = rgb.shape[1]
+    if width <= 0 or w <= width:
+        return rgb, 1.0
+    scale = width / w
+    height = max(1, round(rgb.shape[0] * scale))
+    return cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA), scale
+
+
+def jpeg(rgb: np.ndarray, quality: int) -> bytes:
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
+    if not ok:  # pragma: no cover - imencode fails only on impossible shapes
+        raise ValueError("JPEG encoding failed")
+    return buf.tobytes()
+
+
+def png(image: np.ndarray) -> bytes:
+    """PNG bytes of a grey, RGB or RGBA image."""
+    if image.ndim == 3:
+        code = cv2.COLOR_RGBA2BGRA if image.shape[2] == 4 else cv2.COLOR_RGB2BGR
+        image = cv2.cvtColor(image, code)
+    ok, buf = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 3])
+    if not ok:  # pragma: no cover
+        raise ValueError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def side_by_side(before: np.ndarray, after: np.ndarray, gap_px: int = 4) -> np.ndarray:
+    """Two grey views in one image, a white gap between them (heights padded to the taller)."""
+    h = max(before.shape[0], after.shape[0])
+
+    def padded(img: np.ndarray) -> np.ndarray:
+        img = np.asarray(img)
+        if img.ndim == 3:
+            img = cv2.cvtColor(np.ascontiguousarray(img[..., :3]), cv2.COLOR_RGB2GRAY)
+        out = np.full((h, img.shape[1]), 255, np.uint8)
+        out[:img.shape[0]] = img.astype(np.uint8, copy=False)
+        return out
+
+    return np.hstack([padded(before), np.full((h, gap_px), 255, np.uint8), padded(after)])
+
+
+def quality_overlay(qmap: QualityMap, width: int, height: int, scale: float) -> np.ndarray:
+    """An RGBA image `width` x `height` (the published frame's size): each map cell a tile coloured by
+    its best score (turbo colour map, more opaque where it is higher) with a white mark along its best
+    angle's closing direction; transparent where the map does not reach."""
+    scores = np.asarray(qmap.scores, np.float32)
+    best = np.nan_to_num(scores.max(axis=0), nan=0.0).clip(0, 1)      # (rows, cols)
+    k_best = scores.argmax(axis=0)
+    us = np.asarray(qmap.us, np.float64) * scale
+    vs = np.asarray(qmap.vs, np.float64) * scale
+    du, dv = _spacing(us), _spacing(vs)
+    out = np.zeros((height, width, 4), np.uint8)
+    cols = _cell_of(np.arange(width) + 0.5, us, du)
+    rows = _cell_of(np.arange(height) + 0.5, vs, dv)
+    ys, xs = np.nonzero(rows >= 0)[0], np.nonzero(cols >= 0)[0]
+    if len(ys) and len(xs):
+        colours = cv2.applyColorMap((best * 255).astype(np.uint8), cv2.COLORMAP_TURBO)[..., ::-1]   # BGR -> RGB
+        alpha = (40 + 150 * best).astype(np.uint8)
+        tile = np.dstack([colours, alpha])                                 # (rows, cols, 4)
+        out[np.ix_(ys, xs)] = tile[rows[ys][:, None], cols[xs][None, :]]
+    step = max(1, math.ceil(MIN_MARK_PX / max(min(du, dv), 1e-6)))
+    half = 0.4 * min(du, dv) * step
+    angles = bins_to_angles(k_best)
+    for i in range(0, len(vs), step):
+        for j in range(0, len(us), step):
+            if best[i, j] < 0.05:
+                continue
+            a = float(angles[i, j])
+            dx, dy = half * math.cos(a), half * math.sin(a)
+            p0 = (round(us[j] - dx), round(vs[i] - dy))
+            p1 = (round(us[j] + dx), round(vs[i] + dy))
+            cv2.line(out, p0, p1, (255, 255, 255, 230), 1, cv2.LINE_AA)
+    return out
+
+
+def _spacing(centres: np.ndarray) -> float:
+    """Distance between neighbouring cell centres (8 px for a single cell)."""
+    return float(np.median(np.diff(centres))) if len(centres) > 1 else 8.0
+
+
+def _cell_of(pixels: np.ndarray, centres: np.ndarray, spacing: float) -> np.ndarray:
+    """Index of the cell whose tile covers each pixel centre; -1 outside every tile."""
+    if not len(centres):
+        return np.full(len(pixels), -1)
+    idx = np.clip(np.searchsorted(centres, pixels), 1, len(centres) - 1) if len(centres) > 1 else np.zeros(len(pixels), int)
+    if len(centres) > 1:
+        left = idx - 1
+        idx = np.where(np.abs(pixels - centres[left]) <= np.abs(pixels - centres[idx]), left, idx)
+    inside = np.abs(pixels - centres[idx]) <= spacing / 2
+    return np.where(inside, idx, -1)

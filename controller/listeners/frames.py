@@ -1,0 +1,204 @@
+"""Publishes what the camera saw, for people to look at: the frame with the chosen grasp, the policy's
+grasp-quality map as an overlay, the verify views. Opt-in (`[bus] publish_frames`, `publish_maps`).
+
+    frames = FramePublisher(bus, cfg)          # beside BusPublisher; declares its keys at run start
+    runner = Runner(cell, listeners=[..., frames])
+
+It must never slow the cycle, so the runner thread does almost nothing here: at most `frame_rate_hz`
+times a second it copies the frame and hands it to one encoder thread through a one-place mailbox;
+an offer that finds the encoder still busy with an older one replaces it (the older is dropped, and
+counted). Encoding (scaling, JPEG, the overlay PNG) and the puts happen on the encoder thread, where
+OpenCV releases the GIL. Publishers use DROP congestion: a slow subscriber loses pictures, never
+blocks the cell. Each picture's description (the `graspcell.frame/1`, `quality/1`, `verify/1` objects
+of docs/bus.md#frames-and-maps) rides in the same sample as its zenoh attachment.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any, Callable
+
+import numpy as np
+import structlog
+import zenoh
+
+from controller import images
+from controller import messages as msgs
+from controller.bus import BusSession, Publisher, keys
+from controller.listeners.base import CycleListener, CycleView
+from controller.records import ChosenGrasp
+
+log = structlog.get_logger("graspcell.frames")
+
+Job = Callable[[], None]
+
+
+class LatestSlot:
+    """A mailbox of one: `offer` never waits and replaces what was not taken yet; `take` waits."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._job: Job | None = None
+        self._closed = False
+        self.dropped = 0
+
+    def offer(self, job: Job) -> None:
+        with self._cond:
+            if self._job is not None:
+                self.dropped += 1
+            self._job = job
+            self._cond.notify()
+
+    def take(self) -> Job | None:
+        """The next job; None once closed."""
+        with self._cond:
+            while self._job is None and not self._closed:
+                self._cond.wait()
+            job, self._job = self._job, None
+            return None if self._closed else job
+
+    def close(self) -> None:
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+
+
+class FramePublisher(CycleListener):
+    def __init__(self, bus: BusSession, cfg):
+        self.bus = bus
+        self.cfg = cfg.bus
+        self.cell = cfg.cell.id
+        self.seq = msgs.Sequencer()
+        self._pubs: dict[str, Publisher] = {}
+        self._slot = LatestSlot()
+        self._thread: threading.Thread | None = None
+        self._observation = None
+        self._min_gap_s = 1.0 / self.cfg.frame_rate_hz
+        self._next_t = {"frame": 0.0, "verify": 0.0}
+        self.offered = 0      # handed to the encoder
+        self.skipped = 0      # not offered: within the rate limit
+        self.published = 0
+        self.errors = 0
+
+    @property
+    def dropped(self) -> int:
+        """Offered, then replaced by a newer one before the encoder got to it."""
+        return self._slot.dropped
+
+    # ------------------------------------------------------------ lifecycle
+    def on_run_start(self, view: CycleView) -> None:
+        c = self.cell
+        wanted = []
+        if self.cfg.publish_frames:
+            wanted += [keys.frames(c), keys.verify_views(c)]
+        if self.cfg.publish_maps:
+            wanted.append(keys.quality(c))
+        for key in wanted:
+            self._pubs[key] = self.bus.publisher(key, reliable=False)
+        self._thread = threading.Thread(target=self._encode_loop, name=f"frames-{c}", daemon=True)
+        self._thread.start()
+
+    def on_run_end(self, view: CycleView, totals: dict[str, Any]) -> None:
+        self.close()
+        log.debug("frame publisher done", offered=self.offered, dropped=self.dropped, skipped=self.skipped,
+                  published=self.published, errors=self.errors)
+
+    def close(self, timeout_s: float = 2.0) -> None:
+        self._slot.close()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout_s)
+
+    # ------------------------------------------------------------ the runner thread: cheap
+    def on_transition(self, view: CycleView, event: str, source: str, target: str, data: dict[str, Any]) -> None:
+        if event == "observed":
+            self._observation = data.get("observation")
+            if target == "done":   # the bin is clear: show the empty bin, no plan follows
+                self._offer_frame(view, event, None, None)
+        elif event in ("planned", "no_grasp"):
+            grasp = data.get("grasp")
+            self._offer_frame(view, event, grasp if isinstance(grasp, ChosenGrasp) else None, data.get("quality"))
+        elif event in ("verified_ok", "verified_empty") and keys.verify_views(self.cell) in self._pubs:
+            views = data.get("views")
+            if views is not None and self._due("verify"):
+                before, after = (np.array(v) for v in views)
+                meta = {"trial": view.trial, "attempt": view.attempt, "event": event,
+                        "success": event == "verified_ok"}
+                self._offer(lambda: self._put_verify(before, after, meta))
+
+    def _offer_frame(self, view: CycleView, event: str, chosen: ChosenGrasp | None, quality) -> None:
+        obs = self._observation
+        if obs is None or not self._pubs or not self._due("frame"):
+            return
+        rgb = np.array(obs.rgb[..., :3])   # a copy: a world may reuse its buffer for the next frame
+        meta = {"trial": view.trial, "attempt": view.attempt if chosen is not None else None, "event": event,
+                "frame_id": obs.frame_id, "gripper": view.gripper, "policy": view.policy,
+                "source_width": obs.width, "source_height": obs.height,
+                "bin_region": list(obs.bin_region) if obs.bin_region else None,
+                "grasp": _grasp(chosen, obs.open_span_px)}
+        self._offer(lambda: self._put_frame(rgb, meta, quality))
+
+    def _due(self, kind: str) -> bool:
+        now = time.monotonic()
+        if now < self._next_t[kind]:
+            self.skipped += 1
+            return False
+        self._next_t[kind] = now + self._min_gap_s
+        return True
+
+    def _offer(self, job: Job) -> None:
+        self.offered += 1
+        self._slot.offer(job)
+
+    # ------------------------------------------------------------ the encoder thread
+    def _encode_loop(self) -> None:
+        while (job := self._slot.take()) is not None:
+            try:
+                job()
+            except Exception as exc:  # noqa: BLE001 - pictures are a courtesy: never take the cell down
+                self.errors += 1
+                if self.errors == 1:
+                    log.error("frame publishing failed", cell=self.cell, error=f"{type(exc).__name__}: {exc}")
+
+    def _put_frame(self, rgb: np.ndarray, meta: dict[str, Any], quality) -> None:
+        small, scale = images.scaled(rgb, self.cfg.frame_width)
+        h, w = small.shape[:2]
+        frame_key, map_key = keys.frames(self.cell), keys.quality(self.cell)
+        frame_seq = None
+        if frame_key in self._pubs:
+            frame_seq = self.seq.next(frame_key)
+            described = {**msgs.envelope(msgs.FRAME, self.cell, frame_seq), **meta, "width": w, "height": h,
+                         "scale": round(scale, 6)}
+            self._put(frame_key, images.jpeg(small, self.cfg.frame_quality), "image/jpeg", described)
+        if map_key in self._pubs and quality is not None:
+            overlay = images.quality_overlay(quality, w, h, scale)
+            described = {**msgs.envelope(msgs.QUALITY, self.cell, self.seq.next(map_key)),
+                         "trial": meta["trial"], "attempt": meta["attempt"], "frame_id": meta["frame_id"],
+                         "frame_seq": frame_seq, "width": w, "height": h, "scale": round(scale, 6),
+                         "rows": int(len(quality.vs)), "cols": int(len(quality.us)),
+                         "best": round(float(np.nanmax(quality.scores)), 5) if quality.scores.size else None}
+            self._put(map_key, images.png(overlay), "image/png", described)
+
+    def _put_verify(self, before: np.ndarray, after: np.ndarray, meta: dict[str, Any]) -> None:
+        key = keys.verify_views(self.cell)
+        both = images.side_by_side(before, after)
+        described = {**msgs.envelope(msgs.VERIFY, self.cell, self.seq.next(key)), **meta,
+                     "width": int(both.shape[1]), "height": int(both.shape[0])}
+        self._put(key, images.png(both), "image/png", described)
+
+    def _put(self, key: str, data: bytes, encoding: str, described: dict[str, Any]) -> None:
+        try:
+            self._pubs[key].put_bytes(data, encoding, attachment=msgs.encode(described))
+            self.published += 1
+        except zenoh.ZError:   # the session is closing
+            self.errors += 1
+
+
+def _grasp(chosen: ChosenGrasp | None, open_span_px: float | None) -> dict[str, Any] | None:
+    """The chosen grasp in the captured frame's pixels, with the open fingers' span (the opening)."""
+    if chosen is None:
+        return None
+    g = chosen.grasp
+    return {"u_px": round(g.u, 2), "v_px": round(g.v, 2), "angle_rad": round(g.angle, 5),
+            "score": round(float(g.score), 5), "rank": chosen.rank,
+            "opening_px": round(open_span_px, 2) if open_span_px else None}
