@@ -42,34 +42,19 @@ def parse_listen(text: str) -> tuple[str, int]:
 def run(args: argparse.Namespace, connect: list[str], out=None) -> int:
     """Serve until Ctrl-C or `--for`; prints the page's address first."""
     from adapters.core.errors import BadInput
-    from controller.dashboard.board import Board
-    from controller.dashboard.feed import Feed
-    from controller.dashboard.server import DashboardServer
+    from controller.dashboard.server import serving
 
     out = out or sys.stdout
     if args.duration is not None and args.duration <= 0:
         raise BadInput(f"--for {args.duration}: must be positive")
     address = parse_listen(args.listen)
-    board = Board()
-    try:
-        server = DashboardServer(address, board, None)
-    except OSError as exc:
-        raise BadInput(f"--listen {args.listen}: cannot listen there: {exc.strerror or exc}; pick another "
-                       "HOST:PORT (port 0: any free one)") from None
-    feed = server.feed = Feed(board, connect, mode=args.mode)
-    if address[0] not in ("127.0.0.1", "localhost", "::1"):
-        print(f"graspcell dashboard: listening on {args.listen}, beyond loopback: anyone who reaches it can "
-              "pause and stop the cells", file=sys.stderr)
-    feed.start()
-    serving = threading.Thread(target=server.serve_forever, name="dashboard-http", daemon=True)
-    serving.start()
-    print(f"graspcell dashboard: {server.url}  (cells via {', '.join(connect)})", file=out, flush=True)
-    try:
-        serving.join(args.duration)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        server.shutdown()
-        server.server_close()
-        feed.close()
+    with serving(address, connect, mode=args.mode) as server:
+        if address[0] not in ("127.0.0.1", "localhost", "::1"):
+            print(f"graspcell dashboard: listening on {args.listen}, beyond loopback: anyone who reaches it can "
+                  "pause and stop the cells", file=sys.stderr)
+        print(f"graspcell dashboard: {server.url}  (cells via {', '.join(connect)})", file=out, flush=True)
+        try:
+            threading.Event().wait(args.duration)
+        except KeyboardInterrupt:
+            pass
     return 0

@@ -68,6 +68,16 @@ def test_fcn_returns_at_most_max_grasps_and_the_best_first(model, frame):
     assert [g.score for g in grasps] == [g.score for g in full[:7]]
 
 
+def test_fcn_plan_hands_on_the_quality_map_behind_its_ranking(model, frame):
+    policy = make("fcn", model, max_grasps=5)
+    plan = policy.plan(frame)
+    probs, us, vs = policy.success_map(frame)
+    q = plan.quality
+    assert q is not None and q.scores.shape == probs.shape == (angles.N_BINS, len(vs), len(us))
+    assert np.allclose(q.scores, probs) and np.allclose(q.us, us) and np.allclose(q.vs, vs)
+    assert plan.grasps[0].score <= float(q.scores.max())
+
+
 def test_sampling_cnn_matches_the_fcn_density_and_is_seeded(model, frame):
     fcn = make("fcn", model)
     probs, _, _ = fcn.success_map(frame)

@@ -1,7 +1,7 @@
 """The dashboard's HTTP side: the standard library's threading HTTP server, on loopback by default.
 
-    server = DashboardServer(("127.0.0.1", 8080), board, feed)
-    server.serve_forever()          # server.shutdown() from another thread ends it
+    with serving(("127.0.0.1", 8080), connect=["tcp/127.0.0.1:7447"]) as server:
+        print(server.url)           # the page; the feed keeps trying until the bus answers
 
 Routes:
     GET  /                      the page (static/index.html); /static/app.js, /static/app.css
@@ -23,14 +23,16 @@ import json
 import queue
 import re
 import threading
+from contextlib import contextmanager
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Any
+from urllib.parse import unquote
 
 import structlog
 
-from adapters.core.errors import BusError, CommandError
+from adapters.core.errors import BadInput, BusError, CommandError
 from controller.commands import MAX_PAYLOAD_BYTES, parse_command
 from controller.config import CELL_ID_PATTERN
 from controller.dashboard.board import Board
@@ -61,6 +63,30 @@ class DashboardServer(ThreadingHTTPServer):
     def shutdown(self) -> None:
         self.closing.set()   # ends the event streams at their next wake-up
         super().shutdown()
+
+
+@contextmanager
+def serving(address: tuple[str, int], connect: list[str], mode: str = "client"):
+    """The dashboard running: its feed on the bus and its HTTP server on a thread each; everything
+    closed on exit. BadInput when `address` cannot be listened on."""
+    from controller.dashboard.feed import Feed
+
+    board = Board()
+    feed = Feed(board, connect, mode=mode)
+    try:
+        server = DashboardServer(address, board, feed)
+    except OSError as exc:
+        raise BadInput(f"--listen {address[0]}:{address[1]}: cannot listen there: {exc.strerror or exc}; pick "
+                       "another HOST:PORT (port 0: any free one)") from None
+    feed.start()
+    thread = threading.Thread(target=server.serve_forever, name="dashboard-http", daemon=True)
+    thread.start()
+    try:
+        yield server
+    finally:
+        server.shutdown()
+        server.server_close()
+        feed.close()
 
 
 class _Handler(BaseHTTPRequestHandler):
@@ -95,7 +121,7 @@ class _Handler(BaseHTTPRequestHandler):
         if not match:
             self._json(HTTPStatus.NOT_FOUND, {"ok": False, "error": "POST only to /api/cells/CELL/cmd"})
             return
-        status, body = self._command(match.group(1))
+        status, body = self._command(unquote(match.group(1)))   # the page encodes the cell id
         self._json(status, body)
 
     # ------------------------------------------------------------ commands
