@@ -16,7 +16,7 @@ import numpy as np
 from policies.angles import bins_to_angles
 from policies.base import QualityMap
 
-MIN_MARK_PX = 6
+MIN_MARK_PX = 9
 """The smallest cell spacing, in published pixels, at which every cell gets its angle mark; denser
 maps mark every n-th cell so the marks stay readable."""
 
@@ -66,8 +66,9 @@ def side_by_side(before: np.ndarray, after: np.ndarray, gap_px: int = 4) -> np.n
 
 def quality_overlay(qmap: QualityMap, width: int, height: int, scale: float) -> np.ndarray:
     """An RGBA image `width` x `height` (the published frame's size): each map cell a tile coloured by
-    its best score (turbo colour map, more opaque where it is higher) with a white mark along its best
-    angle's closing direction; transparent where the map does not reach."""
+    its best score (turbo colour map, more opaque where it is higher), and where the score is at least
+    half the map's best, a white mark along its best angle's closing direction; transparent where the
+    map does not reach."""
     scores = np.asarray(qmap.scores, np.float32)
     best = np.nan_to_num(scores.max(axis=0), nan=0.0).clip(0, 1)      # (rows, cols)
     k_best = scores.argmax(axis=0)
@@ -80,15 +81,16 @@ def quality_overlay(qmap: QualityMap, width: int, height: int, scale: float) -> 
     ys, xs = np.nonzero(rows >= 0)[0], np.nonzero(cols >= 0)[0]
     if len(ys) and len(xs):
         colours = cv2.applyColorMap((best * 255).astype(np.uint8), cv2.COLORMAP_TURBO)[..., ::-1]   # BGR -> RGB
-        alpha = (40 + 150 * best).astype(np.uint8)
+        alpha = (200 * best ** 2).astype(np.uint8)   # the poor places nearly clear: the frame shows through
         tile = np.dstack([colours, alpha])                                 # (rows, cols, 4)
         out[np.ix_(ys, xs)] = tile[rows[ys][:, None], cols[xs][None, :]]
     step = max(1, math.ceil(MIN_MARK_PX / max(min(du, dv), 1e-6)))
     half = 0.4 * min(du, dv) * step
     angles = bins_to_angles(k_best)
+    floor = max(0.05, 0.5 * float(best.max()))   # marks only where the map is at least half its best
     for i in range(0, len(vs), step):
         for j in range(0, len(us), step):
-            if best[i, j] < 0.05:
+            if best[i, j] < floor:
                 continue
             a = float(angles[i, j])
             dx, dy = half * math.cos(a), half * math.sin(a)

@@ -15,8 +15,15 @@ const BOX = [80, 26];
 const SVG = "http://www.w3.org/2000/svg";
 const cells = new Map();
 let machine = { states: [], transitions: [] }, options = { grippers: [], policies: [] };
-// bus message -> DOM update, for benchmarks/dashboard_latency.py: [seq, message t, applied t, painted t]
+// bus message -> DOM update, for benchmarks/dashboard.py: [kind, seq, message t, applied t, painted t]
+// (unix seconds; the message's t is when the cell published it)
 window.graspcellTimings = [];
+function timed(kind, m) {
+  const timing = [kind, m.seq, m.t, now_s(), null];
+  window.graspcellTimings.push(timing);
+  if (window.graspcellTimings.length > 5000) window.graspcellTimings.shift();
+  requestAnimationFrame(() => { timing[4] = now_s(); });
+}
 
 function now_s() { return (performance.timeOrigin + performance.now()) / 1000; }
 function el(parent, sel) { return parent.querySelector(sel); }
@@ -44,6 +51,7 @@ function card(name) {
   const after = [...cells.keys()].sort().find(n => n > name);
   main.insertBefore(node, after ? cells.get(after).node : null);
   el(node, ".show-map").addEventListener("change", () => showQuality(c));
+  el(node, ".zoom").addEventListener("change", () => zoom(c));
   return c;
 }
 
@@ -134,11 +142,7 @@ function onState(c, m) {
   c.transitions.unshift(line + (pending.length ? `  pending: ${pending.join(", ")}` : ""));
   c.transitions.length = Math.min(c.transitions.length, 4);
   el(c.node, ".transitions").replaceChildren(...c.transitions.map(t => Object.assign(document.createElement("li"), { textContent: t })));
-  const applied = now_s();
-  const timing = [m.seq, m.t, applied, null];
-  window.graspcellTimings.push(timing);
-  if (window.graspcellTimings.length > 2000) window.graspcellTimings.shift();
-  requestAnimationFrame(() => { timing[3] = now_s(); });
+  timed("state", m);
 }
 
 function onSummary(c, m) {
@@ -200,9 +204,11 @@ function onFrame(c, m) {
                   stroke: "#fff", "stroke-dasharray": "6 4", "stroke-opacity": 0.7 }, g);
   }
   if (m.grasp) drawGrasp(g, m.grasp, s, m.width);
+  zoom(c);
   el(c.node, ".frame-info").textContent =
-    `frame ${m.frame_id} · ${m.event}` + (m.grasp ? ` · grasp score ${fmt(m.grasp.score, 2)}` : " · no grasp");
+    (m.grasp ? `attempt ${m.attempt}: planned, score ${fmt(m.grasp.score, 2)}` : `frame ${m.frame_id}: ${m.event}, no grasp`);
   showQuality(c);
+  timed("frame", m);
 }
 
 // the chosen grasp: its centre, the closing line across the open fingers' span, a jaw at each end
@@ -218,6 +224,23 @@ function drawGrasp(g, grasp, s, width) {
                   stroke: "#ff2d55", "stroke-width": 2 * w, "stroke-linecap": "round" }, g);
   }
   svg("circle", { cx: u, cy: v, r: 2 * w, fill: "#ff2d55", stroke: "#fff", "stroke-width": w / 2 }, g);
+}
+
+// "bin only": the view shows the bin and a margin around it, the frame (and all drawn over it) moved
+// and scaled as one stage behind that window
+function zoom(c) {
+  const view = el(c.node, ".view"), stage = el(c.node, ".stage"), f = c.frame;
+  const on = el(c.node, ".zoom").checked && f && f.bin_region;
+  view.classList.toggle("zoomed", !!on);
+  if (!on) { view.style.aspectRatio = ""; stage.style.cssText = ""; return; }
+  const s = f.scale || 1, [u0, v0, u1, v1] = f.bin_region.map(x => x * s);
+  const pad = 0.06 * Math.max(u1 - u0, v1 - v0);
+  const x0 = Math.max(0, u0 - pad), y0 = Math.max(0, v0 - pad);
+  const w = Math.min(f.width, u1 + pad) - x0, h = Math.min(f.height, v1 + pad) - y0;
+  view.style.aspectRatio = `${w} / ${h}`;
+  stage.style.width = `${(100 * f.width) / w}%`;
+  stage.style.left = `${(-100 * x0) / w}%`;
+  stage.style.top = `${(-100 * y0) / h}%`;
 }
 
 function onQuality(c, m) { c.quality = m; showQuality(c); }
