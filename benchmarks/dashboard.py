@@ -4,8 +4,10 @@
 
 1. Cycle cost: attempts/s of the scripted cell (adapters return at once, 512 x 512 frames, the
    scripted policy's quality map) with the bus on and a dashboard subscribed, for: no pictures;
-   frames + maps at the default 2 Hz; frames + maps at 30 Hz. Runs alternate in one command (A B C A B
-   C ...) so that the machine's load falls on all of them alike; the median run of each is reported.
+   frames + maps at the default 2 Hz; frames + maps at 30 Hz. Runs alternate in one command (A B C,
+   B C A, C A B, ...) so that the machine's load and any order effect fall on all of them alike; the
+   median run of each is reported, with its change against no pictures. With --pybullet-attempts N,
+   the same on the pybullet cell of `make run` (fcn, 1280 x 720 frames), pictures at 2 Hz or none.
 2. Page latency: a paced scripted cell (real-time motions, frames + maps on) and the dashboard in its
    own process, the page in headless Chromium. For each state message and each frame the page
    records when it arrived in the DOM (and the next animation frame, ~ when it was painted); the
@@ -80,32 +82,107 @@ def start_dashboard(hub: str) -> tuple[subprocess.Popen, str]:
 
 
 class AttemptClock(CycleListener):
-    """When each attempt ended: the rate is taken between the first and the last, so that opening the
-    session and building the cell do not count."""
+    """When each attempt ended, by the wall clock and by CPU time: the runner thread's own (this hook
+    runs on it) and the whole process's (the encoder thread, zenoh's threads and the hub included).
+    Taken between the first and the last attempt, so that opening the session and building the cell
+    do not count. CPU time hardly depends on what else the machine runs; the wall clock does."""
 
     def __init__(self) -> None:
-        self.ends: list[float] = []
+        self.first: tuple[float, float, float] | None = None
+        self.last: tuple[float, float, float] | None = None
+        self.n = 0
 
     def on_attempt(self, view, record) -> None:
-        self.ends.append(time.perf_counter())
+        self.last = (time.perf_counter(), time.thread_time(), time.process_time())
+        self.first = self.first or self.last
+        self.n += 1
 
     @property
-    def rate(self) -> float:
-        return (len(self.ends) - 1) / (self.ends[-1] - self.ends[0])
+    def figures(self) -> tuple[float, float, float]:
+        """(attempts/s, runner-thread CPU ms per attempt, process CPU ms per attempt)."""
+        span = [b - a for a, b in zip(self.first, self.last)]
+        return (self.n - 1) / span[0], 1000 * span[1] / (self.n - 1), 1000 * span[2] / (self.n - 1)
 
 
 def cycle_cost(hub: str, attempts: int, repeats: int) -> dict:
-    rates: dict[str, list[float]] = {v: [] for v in VARIANTS}
+    runs: dict[str, list[tuple[float, float, float]]] = {v: [] for v in VARIANTS}
+    names = list(VARIANTS)
     for r in range(repeats):
-        for variant, pictures in VARIANTS.items():
-            cfg = cell_config(f"bench{r}", hub, attempts, pictures)
-            clock = AttemptClock()
-            run_job(cfg, install_signals=False, print_table=lambda _t: None, listeners=[clock])
-            rates[variant].append(clock.rate)
-            print(f"  {variant:32s} {rates[variant][-1]:8.1f} attempts/s", flush=True)
-    base = statistics.median(rates["no pictures"])
-    return {v: {"attempts_per_s_median": round(statistics.median(x), 1), "runs": [round(y, 1) for y in x],
-                "vs_no_pictures": round(statistics.median(x) / base - 1, 4)} for v, x in rates.items()}
+        for variant in names[r % len(names):] + names[:r % len(names)]:   # each variant first in turn
+            cfg = cell_config(f"bench{r}", hub, attempts, VARIANTS[variant])
+            runs[variant].append(_timed_run(cfg))
+            print(f"  {variant:32s} " + _line(runs[variant][-1]), flush=True)
+    return _compare(runs)
+
+
+def _timed_run(cfg) -> tuple[float, float, float]:
+    clock = AttemptClock()
+    run_job(cfg, install_signals=False, print_table=lambda _t: None, listeners=[clock])
+    return clock.figures
+
+
+def _line(fig: tuple[float, float, float]) -> str:
+    return f"{fig[0]:8.2f} attempts/s, runner thread {fig[1]:6.3f} ms CPU/attempt, process {fig[2]:6.3f} ms CPU/attempt"
+
+
+def _compare(runs: dict[str, list[tuple[float, float, float]]]) -> dict:
+    """Per variant and figure: the median, the runs (in repeat order), and the change against no
+    pictures as the median of each repeat's own pair (robust to the machine's load drifting)."""
+    out = {}
+    for variant, rows in runs.items():
+        out[variant] = {}
+        for i, name in enumerate(("attempts_per_s", "runner_cpu_ms_per_attempt", "process_cpu_ms_per_attempt")):
+            x = [row[i] for row in rows]
+            base = [row[i] for row in runs["no pictures"]]
+            out[variant][name] = {"median": round(statistics.median(x), 3), "runs": [round(y, 3) for y in x],
+                                  "paired_change_median": round(statistics.median(a / b - 1 for a, b in zip(x, base)), 4)}
+    return out
+
+
+def pybullet_cost(hub: str, attempts: int, repeats: int) -> dict:
+    """The same comparison on config/default.toml (pybullet, omni4, the shipped fcn model: 1280 x 720
+    frames and the network's own quality map), pictures at the default 2 Hz against none."""
+    from controller.config import load_config
+
+    variants = {"no pictures": False, "frames + maps, 2 Hz (default)": True}
+    runs: dict[str, list[tuple[float, float, float]]] = {v: [] for v in variants}
+    names = list(variants)
+    for r in range(repeats):
+        for variant in names[r % 2:] + names[:r % 2]:
+            on = str(variants[variant]).lower()
+            cfg = load_config(None, [f"cell.id=sim{r}", f"task.attempts={attempts}", "cycle.consecutive_failures_limit=50",
+                                     "bus.listen=[]", f'bus.connect=["{hub}"]', "bus.hub_fallback=false",
+                                     f"bus.publish_frames={on}", f"bus.publish_maps={on}", "log.level=error"])
+            runs[variant].append(_timed_run(cfg))
+            print(f"  pybullet {variant:32s} " + _line(runs[variant][-1]), flush=True)
+    return _compare(runs)
+
+
+def encode_cost(repeats: int = 20) -> dict:
+    """The encoder thread's work per picture, alone (median ms): a 1280 x 720 frame scaled to 640 and
+    JPEG'd, the overlay of a map the size of the fcn's on the default bin (18 x 63 x 88) as PNG."""
+    import numpy as np
+
+    from controller import images
+    from policies.base import QualityMap
+
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 255, (720, 1280, 3), dtype=np.uint8)
+    qmap = QualityMap(rng.random((18, 63, 88), dtype=np.float32), np.arange(300, 1004, 8.0), np.arange(100, 604, 8.0))
+
+    def timed(fn) -> float:
+        times = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            fn()
+            times.append(1000 * (time.perf_counter() - start))
+        return round(statistics.median(times), 2)
+
+    small, scale = images.scaled(rgb, 640)
+    return {"frame_scale_and_jpeg_ms": timed(lambda: images.jpeg(images.scaled(rgb, 640)[0], 80)),
+            "map_overlay_and_png_ms": timed(lambda: images.png(images.quality_overlay(qmap, 640, 360, scale))),
+            "jpeg_bytes": len(images.jpeg(small, 80)),
+            "overlay_png_bytes": len(images.png(images.quality_overlay(qmap, 640, 360, scale)))}
 
 
 def page_latency(hub: str, url: str, seconds: float) -> dict:
@@ -155,6 +232,10 @@ def main() -> None:
     ap.add_argument("--attempts", type=int, default=1500)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--latency-s", type=float, default=20.0)
+    ap.add_argument("--pybullet-attempts", type=int, default=0,
+                    help="also compare on the pybullet cell, this many attempts a run (default: 0, skipped)")
+    ap.add_argument("--pybullet-repeats", type=int, default=2)
+    ap.add_argument("--skip-scripted", action="store_true", help="only the pybullet comparison and the latency")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/dashboard.json"))
     args = ap.parse_args()
 
@@ -166,8 +247,15 @@ def main() -> None:
     with BusSession.open(peer_plan([hub], [], section="bus"), name="hub"):
         dashboard, url = start_dashboard(hub)
         try:
-            print("cycle cost (attempts/s):", flush=True)
-            cost = cycle_cost(hub, args.attempts, args.repeats)
+            cost = sim = None
+            if not args.skip_scripted:
+                print("cycle cost (attempts/s):", flush=True)
+                cost = cycle_cost(hub, args.attempts, args.repeats)
+            if args.pybullet_attempts:
+                print("cycle cost on the pybullet cell (attempts/s):", flush=True)
+                sim = pybullet_cost(hub, args.pybullet_attempts, args.pybullet_repeats)
+            encoder = encode_cost()
+            print("encoder per picture:", encoder, flush=True)
             print("page latency:", flush=True)
             latency = page_latency(hub, url, args.latency_s)
             with urllib.request.urlopen(url + "api/cells", timeout=5) as r:
@@ -179,14 +267,15 @@ def main() -> None:
         "benchmark": "dashboard",
         "command": "python benchmarks/dashboard.py " + " ".join(sys.argv[1:]),
         "attempts_per_run": args.attempts, "repeats": args.repeats, "frame_px": 512,
-        "cycle_cost": cost, "page_latency": latency, "cells_the_dashboard_saw": seen,
+        "cycle_cost": cost, "cycle_cost_pybullet": sim, "pybullet_attempts_per_run": args.pybullet_attempts,
+        "encoder_per_picture": encoder, "page_latency": latency, "cells_the_dashboard_saw": seen,
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                     "load_avg_1m": round(os.getloadavg()[0], 2)},
         "when": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps({"cycle_cost": cost, "page_latency": latency}, indent=2))
+    print(json.dumps({"cycle_cost": cost, "cycle_cost_pybullet": sim, "page_latency": latency}, indent=2))
 
 
 if __name__ == "__main__":

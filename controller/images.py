@@ -76,27 +76,29 @@ def quality_overlay(qmap: QualityMap, width: int, height: int, scale: float) -> 
     vs = np.asarray(qmap.vs, np.float64) * scale
     du, dv = _spacing(us), _spacing(vs)
     out = np.zeros((height, width, 4), np.uint8)
-    cols = _cell_of(np.arange(width) + 0.5, us, du)
-    rows = _cell_of(np.arange(height) + 0.5, vs, dv)
-    ys, xs = np.nonzero(rows >= 0)[0], np.nonzero(cols >= 0)[0]
-    if len(ys) and len(xs):
-        colours = cv2.applyColorMap((best * 255).astype(np.uint8), cv2.COLORMAP_TURBO)[..., ::-1]   # BGR -> RGB
-        alpha = (200 * best ** 2).astype(np.uint8)   # the poor places nearly clear: the frame shows through
-        tile = np.dstack([colours, alpha])                                 # (rows, cols, 4)
-        out[np.ix_(ys, xs)] = tile[rows[ys][:, None], cols[xs][None, :]]
+    colours = cv2.applyColorMap((best * 255).astype(np.uint8), cv2.COLORMAP_TURBO)[..., ::-1]   # BGR -> RGB
+    alpha = (200 * best ** 2).astype(np.uint8)   # the poor places nearly clear: the frame shows through
+    tiles = np.ascontiguousarray(np.dstack([colours, alpha]))                      # (rows, cols, 4)
+    # the grid is regular (a network's stride): one tile per cell is the tile image scaled up
+    x0, y0 = round(us[0] - du / 2), round(vs[0] - dv / 2)
+    w, h = max(1, round(len(us) * du)), max(1, round(len(vs) * dv))
+    big = cv2.resize(tiles, (w, h), interpolation=cv2.INTER_NEAREST)
+    cx0, cy0, cx1, cy1 = max(x0, 0), max(y0, 0), min(x0 + w, width), min(y0 + h, height)
+    if cx1 > cx0 and cy1 > cy0:
+        out[cy0:cy1, cx0:cx1] = big[cy0 - y0:cy1 - y0, cx0 - x0:cx1 - x0]
     step = max(1, math.ceil(MIN_MARK_PX / max(min(du, dv), 1e-6)))
     half = 0.4 * min(du, dv) * step
     angles = bins_to_angles(k_best)
     floor = max(0.05, 0.5 * float(best.max()))   # marks only where the map is at least half its best
-    for i in range(0, len(vs), step):
-        for j in range(0, len(us), step):
-            if best[i, j] < floor:
-                continue
-            a = float(angles[i, j])
-            dx, dy = half * math.cos(a), half * math.sin(a)
-            p0 = (round(us[j] - dx), round(vs[i] - dy))
-            p1 = (round(us[j] + dx), round(vs[i] + dy))
-            cv2.line(out, p0, p1, (255, 255, 255, 230), 1, cv2.LINE_AA)
+    ii, jj = np.meshgrid(np.arange(0, len(vs), step), np.arange(0, len(us), step), indexing="ij")
+    keep = best[ii, jj] >= floor
+    ii, jj = ii[keep], jj[keep]
+    if len(ii):
+        a = angles[ii, jj]
+        d = np.stack([half * np.cos(a), half * np.sin(a)], axis=1)
+        centre = np.stack([us[jj], vs[ii]], axis=1)
+        segments = np.round(np.stack([centre - d, centre + d], axis=1)).astype(np.int32)   # (n, 2 ends, xy)
+        cv2.polylines(out, list(segments), False, (255, 255, 255, 230), 1, cv2.LINE_AA)   # one call for all
     return out
 
 
@@ -104,14 +106,3 @@ def _spacing(centres: np.ndarray) -> float:
     """Distance between neighbouring cell centres (8 px for a single cell)."""
     return float(np.median(np.diff(centres))) if len(centres) > 1 else 8.0
 
-
-def _cell_of(pixels: np.ndarray, centres: np.ndarray, spacing: float) -> np.ndarray:
-    """Index of the cell whose tile covers each pixel centre; -1 outside every tile."""
-    if not len(centres):
-        return np.full(len(pixels), -1)
-    idx = np.clip(np.searchsorted(centres, pixels), 1, len(centres) - 1) if len(centres) > 1 else np.zeros(len(pixels), int)
-    if len(centres) > 1:
-        left = idx - 1
-        idx = np.where(np.abs(pixels - centres[left]) <= np.abs(pixels - centres[idx]), left, idx)
-    inside = np.abs(pixels - centres[idx]) <= spacing / 2
-    return np.where(inside, idx, -1)

@@ -106,6 +106,8 @@ def _queue_payload(inbox: queue.SimpleQueue, payload: bytes) -> None:
 
 
 def presence_message(sample) -> dict[str, Any]:
+    """The `graspcell.presence/1` line of a liveliness sample: a cell's token appeared or went (also
+    what the dashboard's board is told)."""
     import zenoh
 
     from controller.bus import keys

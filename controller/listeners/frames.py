@@ -5,7 +5,7 @@ grasp-quality map as an overlay, the verify views. Opt-in (`[bus] publish_frames
     runner = Runner(cell, listeners=[..., frames])
 
 It must never slow the cycle, so the runner thread does almost nothing here: at most `frame_rate_hz`
-times a second it copies the frame and hands it to one encoder thread through a one-place mailbox;
+times a second it hands the frame (a reference, no copy) to one encoder thread through a one-place mailbox;
 an offer that finds the encoder still busy with an older one replaces it (the older is dropped, and
 counted). Encoding (scaling, JPEG, the overlay PNG) and the puts happen on the encoder thread, where
 OpenCV releases the GIL. Publishers use DROP congestion: a slow subscriber loses pictures, never
@@ -121,7 +121,7 @@ class FramePublisher(CycleListener):
         elif event in ("verified_ok", "verified_empty") and keys.verify_views(self.cell) in self._pubs:
             views = data.get("views")
             if views is not None and self._due("verify"):
-                before, after = (np.array(v) for v in views)
+                before, after = views
                 meta = {"trial": view.trial, "attempt": view.attempt, "event": event,
                         "success": event == "verified_ok"}
                 self._offer(lambda: self._put_verify(before, after, meta))
@@ -130,7 +130,9 @@ class FramePublisher(CycleListener):
         obs = self._observation
         if obs is None or not self._pubs or not self._due("frame"):
             return
-        rgb = np.array(obs.rgb[..., :3])   # a copy: a world may reuse its buffer for the next frame
+        # no copy here: an Observation's arrays are not written after capture (the dataset recorder,
+        # too, reads them after the transition); the encoder takes what it needs
+        rgb = obs.rgb
         meta = {"trial": view.trial, "attempt": view.attempt if chosen is not None else None, "event": event,
                 "frame_id": obs.frame_id, "gripper": view.gripper, "policy": view.policy,
                 "source_width": obs.width, "source_height": obs.height,
@@ -161,7 +163,7 @@ class FramePublisher(CycleListener):
                     log.error("frame publishing failed", cell=self.cell, error=f"{type(exc).__name__}: {exc}")
 
     def _put_frame(self, rgb: np.ndarray, meta: dict[str, Any], quality) -> None:
-        small, scale = images.scaled(rgb, self.cfg.frame_width)
+        small, scale = images.scaled(np.ascontiguousarray(rgb[..., :3]), self.cfg.frame_width)
         h, w = small.shape[:2]
         frame_key, map_key = keys.frames(self.cell), keys.quality(self.cell)
         frame_seq = None
