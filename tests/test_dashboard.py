@@ -169,6 +169,13 @@ def test_the_page_and_its_script_are_served_locally_and_fetch_nothing_from_elsew
         assert not re.search(r"""(src|href)=["'](?!/)""", text), name
 
 
+def test_cli_serves_until_its_time_is_up_and_prints_the_address(capsys):
+    assert main(["dashboard", "--listen", "127.0.0.1:0", "--for", "0.3", "--connect", endpoint(free_port())]) == 0
+    out = capsys.readouterr().out
+    assert re.match(r"graspcell dashboard: http://127\.0\.0\.1:\d+/ ", out)
+    assert main(["dashboard", "--for", "0"]) == 2 and "must be positive" in capsys.readouterr().err
+
+
 def test_cli_refuses_a_bad_or_taken_listen_address_with_one_line(capsys):
     assert main(["dashboard", "--listen", "nowhere"]) == 2
     assert "expected HOST:PORT" in capsys.readouterr().err
