@@ -65,7 +65,7 @@ def of(cell: str, schema: str):
 def cell_and_dashboard():
     port = free_port()
     cell = CellThread(live_config("dash", port), forever=True).start(listening_on=port)
-    with serving(("127.0.0.1", 0), [endpoint(port)]) as server:
+    with serving(("127.0.0.1", 0), [endpoint(port)], command_timeout_s=1.0) as server:
         assert server.feed.wait_open(10)
         yield port, cell, server.url
     cell.abandon()
