@@ -206,3 +206,13 @@ def test_the_board_drops_old_news_and_starts_a_returning_cell_afresh():
     assert board.snapshot()["c"]["state"]["state"] == "idle"
     board.take({"schema": "x", "cell": 3})   # not a message: ignored
     assert list(board.snapshot()) == ["c"]
+
+
+def test_beyond_loopback_any_host_is_served_but_commands_only_from_its_own_page():
+    with serving(("0.0.0.0", 0), [endpoint(free_port())]) as server:
+        port = server.server_address[1]
+        url = f"http://127.0.0.1:{port}/"
+        status, reply = post(url, "c1", {"command": "pause"}, {"Origin": "http://evil.example"})
+        assert status == 403 and "only from this dashboard" in reply["error"]
+        status, reply = post(url, "c1", {"command": "pause"}, {"Origin": f"http://127.0.0.1:{port}"})
+        assert status == 504 and "not connected to the bus" in reply["error"]   # past the guards: no bus here

@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import queue
 import re
+import socket
 import threading
 from contextlib import contextmanager
 from http import HTTPStatus
@@ -55,6 +56,8 @@ class DashboardServer(ThreadingHTTPServer):
         self.board = board
         self.feed = feed
         self.closing = threading.Event()
+        if ":" in address[0]:
+            self.address_family = socket.AF_INET6
         super().__init__(address, _Handler)
         host, port = self.server_address[:2]
         self.url = f"http://{_url_host(host)}:{port}/"
@@ -128,7 +131,9 @@ class _Handler(BaseHTTPRequestHandler):
     # ------------------------------------------------------------ commands
     def _command(self, cell: str) -> tuple[HTTPStatus, dict[str, Any]]:
         origin = self.headers.get("Origin")
-        if origin is not None and origin.removeprefix("http://") not in self.server.hosts:
+        # listening on every interface, any Host is taken; the Origin must still be the Host's own page
+        allowed = self.server.hosts or {self.headers.get("Host") or ""}
+        if origin is not None and origin.removeprefix("http://") not in allowed:
             return HTTPStatus.FORBIDDEN, {"ok": False, "error": f"Origin {origin[:80]}: commands come only from this dashboard's page"}
         if (self.headers.get("Content-Type") or "").split(";")[0].strip() != "application/json":
             return HTTPStatus.UNSUPPORTED_MEDIA_TYPE, {"ok": False, "error": "Content-Type must be application/json"}
