@@ -195,8 +195,9 @@ function onFrame(c, m) {
   img.hidden = false;
   el(c.node, ".no-frame").hidden = true;
   const g = el(c.node, "svg.grasp");
-  g.setAttribute("viewBox", `0 0 ${m.width} ${m.height}`);
   g.replaceChildren();
+  if (!m.width || !m.height) { c.frame = null; return; }   // a frame without its description: shown bare
+  g.setAttribute("viewBox", `0 0 ${m.width} ${m.height}`);
   const s = m.scale || 1;
   if (m.bin_region) {
     const [u0, v0, u1, v1] = m.bin_region;
