@@ -95,7 +95,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         return cli_reproduce.dispatch(args)
     if args.verb == "eval":
         return _eval(args)
-    if args.verb in ("watch", "send"):
+    if args.verb in ("watch", "send", "dashboard"):
         return _bus_client(args)
     raise AssertionError(args.verb)
 
@@ -196,6 +196,9 @@ def _bus_client_parsers(sub) -> None:
     send.add_argument("args", nargs="*", metavar="ARGS")
     send.add_argument("--timeout", type=float, default=5.0, metavar="S", help="wait at most S seconds (default: 5)")
     bus_options(send)
+    from controller import cli_dashboard
+
+    cli_dashboard.add_parser(sub, bus_options)
 
 
 def _bus_client(args: argparse.Namespace) -> int:
@@ -213,6 +216,10 @@ def _bus_client(args: argparse.Namespace) -> int:
             check_endpoint(endpoint)
         except ValueError as exc:
             raise BadInput(f"--connect: {exc}") from None
+    if args.verb == "dashboard":
+        from controller import cli_dashboard
+
+        return cli_dashboard.run(args, connect)
     tls = client_tls(connect, args.tls_ca, args.tls_cert, args.tls_key)
     if args.verb == "watch":
         from controller.jobs.watch import watch
