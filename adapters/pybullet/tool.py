@@ -24,7 +24,7 @@ from adapters.base import Gripper
 from adapters.core.errors import AdapterError
 from adapters.core.values import Motion, ToolTarget
 from adapters.pybullet import bodies
-from adapters.pybullet.motion import move_time, trapezoid
+from adapters.core.motion import move_time, trapezoid
 from adapters.pybullet.scene import Scene
 
 HOME_XY = (0.0, -0.42)            # beside the pick bin and the table, out of the camera's view

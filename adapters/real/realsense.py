@@ -1,0 +1,86 @@
+"""The RealSense D435 through pyrealsense2 (imported on `open`): colour at 1280x720 and depth aligned
+to it, the colour stream's intrinsics read from the device, depth in metres by the device's scale.
+
+    cam = RealSenseCamera(RealSenseConfig()); cam.open()
+    rgb, depth_m = cam.frame(); cam.intrinsics
+
+With `playback` set, the same pipeline plays a `.db3` recording instead of a camera (pyrealsense
+2.59 records `.db3`; it refuses `.bag` for recording): the vision side of the cell runs and is tested
+without the device, through the same `rs.align`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from adapters.core.camera import D435_HEIGHT, D435_WIDTH, Intrinsics
+from adapters.core.errors import AdapterError, ConfigError
+from adapters.real.config import RealSenseConfig
+
+
+class RealSenseCamera:
+    def __init__(self, cfg: RealSenseConfig, width: int = D435_WIDTH, height: int = D435_HEIGHT):
+        self.cfg = cfg
+        self.width, self.height = width, height
+        self.intrinsics: Intrinsics | None = None
+        self.depth_scale = 0.0
+        self._pipe: Any = None
+        self._align: Any = None
+
+    @property
+    def source(self) -> str:
+        if self.cfg.playback:
+            return f"the recording {self.cfg.playback}"
+        return f"the RealSense {self.cfg.serial}" if self.cfg.serial else "a RealSense camera"
+
+    def open(self) -> None:
+        if self._pipe is not None:
+            return
+        import pyrealsense2 as rs
+
+        config = rs.config()
+        if self.cfg.playback:
+            if not Path(self.cfg.playback).is_file():
+                raise ConfigError(f"world.realsense.playback: no such recording: {self.cfg.playback}")
+            config.enable_device_from_file(self.cfg.playback, repeat_playback=False)
+        elif self.cfg.serial:
+            config.enable_device(self.cfg.serial)
+        config.enable_stream(rs.stream.color, self.width, self.height, rs.format.rgb8, self.cfg.fps)
+        config.enable_stream(rs.stream.depth, self.width, self.height, rs.format.z16, self.cfg.fps)
+        pipe = rs.pipeline()
+        try:
+            profile = pipe.start(config)
+        except RuntimeError as exc:
+            raise AdapterError(f"{self.source}: cannot start colour {self.width}x{self.height} + depth at "
+                               f"{self.cfg.fps} fps ({exc})") from None
+        if self.cfg.playback:
+            profile.get_device().as_playback().set_real_time(False)   # every recorded frame, none dropped
+        k = profile.get_stream(rs.stream.color).as_video_stream_profile().get_intrinsics()
+        self.intrinsics = Intrinsics(k.width, k.height, k.fx, k.fy, k.ppx, k.ppy)
+        self.depth_scale = profile.get_device().first_depth_sensor().get_depth_scale()
+        self._align = rs.align(rs.stream.color)
+        self._pipe = pipe
+
+    def frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """(rgb H x W x 3 uint8, depth H x W float32 metres, 0 where the sensor saw nothing), aligned."""
+        if self._pipe is None:
+            raise AdapterError(f"{self.source}: not open")
+        try:
+            frames = self._pipe.wait_for_frames(self.cfg.timeout_ms)
+        except RuntimeError as exc:
+            raise AdapterError(f"{self.source}: no frame within {self.cfg.timeout_ms} ms ({exc})") from None
+        aligned = self._align.process(frames)
+        depth, color = aligned.get_depth_frame(), aligned.get_color_frame()
+        if not depth or not color:
+            raise AdapterError(f"{self.source}: a frame came without its colour or depth")
+        rgb = np.array(color.get_data(), dtype=np.uint8, copy=True)
+        depth_m = np.asarray(depth.get_data(), dtype=np.float32) * np.float32(self.depth_scale)
+        return rgb, depth_m
+
+    def close(self) -> None:
+        if self._pipe is not None:
+            pipe, self._pipe = self._pipe, None
+            pipe.stop()
