@@ -88,13 +88,16 @@ policies = Registry("policies", "policy")
 
 worlds.register("scripted", config="adapters.scripted:ScriptedWorldConfig", factory="adapters.scripted:ScriptedWorld")
 worlds.register("pybullet", config="adapters.pybullet.config:PybulletWorldConfig", factory="adapters.pybullet.world:PybulletWorld")
+# The real cell (graspcell[real]): the device libraries are imported when a device is opened.
+worlds.register("real", config="adapters.real.config:RealWorldConfig", factory="adapters.real.world:RealWorld")
 
 _GRIPPER_CONFIG = "adapters.gripper_config:GripperConfig"
 _SCRIPTED_GRIPPER = "adapters.scripted:ScriptedGripper"
 grippers.register("scripted", config="adapters.scripted:ScriptedGripperConfig", backends={"scripted": _SCRIPTED_GRIPPER})
 for _name in FINGER_CONFIGS:
     grippers.register(_name, config=_GRIPPER_CONFIG, backends={"scripted": _SCRIPTED_GRIPPER,
-                                                               "pybullet": "adapters.pybullet.grippers:PybulletGripper"})
+                                                               "pybullet": "adapters.pybullet.grippers:PybulletGripper",
+                                                               "real": "adapters.real.gripper:RealGripper"})
 
 policies.register("scripted", config="policies.scripted:ScriptedPolicyConfig", factory="policies.scripted:ScriptedPolicy")
 policies.register("heuristic", config="policies.heuristic:HeuristicPolicyConfig", factory="policies.heuristic:HeuristicPolicy")

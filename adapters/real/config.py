@@ -92,7 +92,7 @@ class ComputeBoxConfig(StrictModel):
     busy_rise_s: float = Field(default=0.15, gt=0, le=2)
     """How long after a command the busy bit has to show before the command counts as done."""
     poll_s: float = Field(default=0.02, gt=0, le=0.5)
-    fingertip_offset_m: dict[str, float] = {"rg6": 0.0, "omni2": 0.012, "omni4": 0.012}
+    fingertip_offset_m: dict[str, float] = {"rg6": 0.0, "omni2": 0.010, "omni4": 0.010}
     """Per finger configuration: how much less than the aluminium fingers' width the fingertips
     are apart (soft fingers are thicker than the rigid pads); the RG6 reports the aluminium width."""
 

@@ -95,6 +95,7 @@ class RG6Driver:
         if self._client is None:
             self._client = self._factory(self.cfg)
         if not self._client.connect():
+            self.close()
             raise AdapterError(f"RG6 Compute Box at {self.address} not reachable (Modbus TCP): "
                                "check its address and that nothing else holds its one connection")
 
