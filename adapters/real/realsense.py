@@ -46,8 +46,14 @@ class RealSenseCamera:
             if not Path(self.cfg.playback).is_file():
                 raise ConfigError(f"world.realsense.playback: no such recording: {self.cfg.playback}")
             config.enable_device_from_file(self.cfg.playback, repeat_playback=False)
-        elif self.cfg.serial:
-            config.enable_device(self.cfg.serial)
+        else:
+            # the pipeline would wait 15 s for a device that is not there: ask the USB bus first
+            serials = [d.get_info(rs.camera_info.serial_number) for d in rs.context().query_devices()]
+            if not serials or (self.cfg.serial and self.cfg.serial not in serials):
+                found = f"connected: {', '.join(serials)}" if serials else "none is connected (a USB 3 port?)"
+                raise AdapterError(f"{self.source}: not found; {found}")
+            if self.cfg.serial:
+                config.enable_device(self.cfg.serial)
         config.enable_stream(rs.stream.color, self.width, self.height, rs.format.rgb8, self.cfg.fps)
         config.enable_stream(rs.stream.depth, self.width, self.height, rs.format.z16, self.cfg.fps)
         pipe = rs.pipeline()
