@@ -49,6 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
     from controller import cli_collect
 
     cli_collect.add_parsers(sub)
+    from controller import cli_calibrate
+
+    cli_calibrate.add_parsers(sub)
     return p
 
 
@@ -88,6 +91,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         return cli_collect.dispatch(args)
     if args.verb == "train":
         return _train(args)
+    if args.verb == "calibrate":
+        from controller import cli_calibrate
+
+        return cli_calibrate.dispatch(args)
     if args.verb == "eval":
         return _eval(args)
     if args.verb in ("watch", "send"):

@@ -41,7 +41,7 @@ class SyntheticRig:
     spec: BoardSpec = field(default_factory=BoardSpec)
     intrinsics: Intrinsics = PAPER_INTRINSICS
     truth: np.ndarray = field(default_factory=lambda: look_down(0.52, -0.33, 1.22, tilt_deg=4.0))
-    board_on_tcp: np.ndarray = field(default_factory=lambda: pose_to_matrix([-0.14, -0.10, 0.06, math.pi, 0.0, 0.1]))
+    board_on_tcp: np.ndarray = field(default_factory=lambda: pose_to_matrix([-0.14, -0.10, 0.06, 0.0, 0.0, 0.1]))
 
     def samples(self, n: int) -> tuple[list[np.ndarray], list[BoardView]]:
         """`n` samples: the TCP pose the arm reports, and the board's corners as a detector finds them."""
@@ -58,7 +58,7 @@ class SyntheticRig:
             tcp = pose_to_matrix(pose) @ _rotation(math.radians(tilt[0]), math.radians(tilt[1]),
                                                    rng.uniform(-math.pi / 2, math.pi / 2))
             cam_board = invert(self.truth) @ tcp @ self.board_on_tcp
-            if cam_board[2, 2] > -0.5:     # the board must face the camera
+            if cam_board[2, 2] < 0.5:      # the board must face the camera (its z, into the board, along the camera's)
                 continue
             rvec = cv2.Rodrigues(cam_board[:3, :3])[0]
             pixels = cv2.projectPoints(corners, rvec, cam_board[:3, 3], k, np.zeros(5))[0].reshape(-1, 2)
