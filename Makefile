@@ -4,9 +4,17 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv run test test-all bench diagram clean
+.PHONY: venv sysdeps run test test-all bench diagram clean
 
-venv: $(STAMP)
+venv: sysdeps $(STAMP)
+
+# pyrealsense2 (graspcell[real], and the suite's camera tests) loads the system's libusb-1.0.
+# Checked each time (milliseconds); installed only where it is missing and apt can (as root).
+sysdeps:
+	@ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0' || \
+	  { command -v apt-get >/dev/null && [ "$$(id -u)" = 0 ] && \
+	    (apt-get update -qq && apt-get install -y -qq libusb-1.0-0 >/dev/null); } || \
+	  echo "make: libusb-1.0 missing: install it (Debian: apt-get install libusb-1.0-0) for pyrealsense2" >&2
 
 # Reinstalled only when the pins or the project metadata change.
 $(STAMP): requirements.lock pyproject.toml

@@ -39,7 +39,7 @@ class FakeRobot:
         self.pose = list(pose)
         self.surface_z: float | None = None        # below it the TCP feels a spring ...
         self.stiffness_n_m = 4000.0                 # ... of this stiffness
-        self.protective_below_z: float | None = None  # crossing it trips a protective stop
+        self.protective_below_z: float | None = None  # crossing it trips a protective stop (once)
         self.emergency = False
         self.protective_since: float | None = None
         self.script_running = True
@@ -98,7 +98,7 @@ class FakeRobot:
 
     def _tripped(self) -> bool:
         if self.protective_below_z is not None and self.pose[2] < self.protective_below_z:
-            self.protective_since = self.t
+            self.protective_since, self.protective_below_z = self.t, None
             self.script_running = False
             self._move, self._progress = None, -1
             return True

@@ -103,6 +103,8 @@ class RealSenseConfig(StrictModel):
     fps: Literal[6, 15, 30] = 30
     playback: str = ""
     """A `.db3` recording to play instead of a camera (a dry run of the vision side)."""
+    repeat_playback: bool = False
+    """Play the recording in a loop (a dry run longer than the recording)."""
     timeout_ms: int = Field(default=2000, ge=100, le=30000)
     """Longest wait for a frame."""
 

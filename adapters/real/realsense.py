@@ -45,7 +45,7 @@ class RealSenseCamera:
         if self.cfg.playback:
             if not Path(self.cfg.playback).is_file():
                 raise ConfigError(f"world.realsense.playback: no such recording: {self.cfg.playback}")
-            config.enable_device_from_file(self.cfg.playback, repeat_playback=False)
+            config.enable_device_from_file(self.cfg.playback, repeat_playback=self.cfg.repeat_playback)
         else:
             # the pipeline would wait 15 s for a device that is not there: ask the USB bus first
             serials = [d.get_info(rs.camera_info.serial_number) for d in rs.context().query_devices()]
