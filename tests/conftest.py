@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import os
 from typing import Any
 
 import pytest
@@ -85,6 +86,20 @@ def run_scripted(trials: int = 1, trace: Trace | None = None, **sections: dict[s
         runner = Runner(cell, [trace], commands=trace.commands)
         totals = runner.run(trials=trials)
     return trace, runner, totals
+
+
+HARDWARE_SKIP = ("needs the real cell: GRASPCELL_CELL=config/cells/ur5_rg6_d435.toml pytest -m hardware "
+                 "(docs/real-cell.md)")
+
+
+def pytest_collection_modifyitems(config, items):
+    """`hardware` tests run only against a cell named by GRASPCELL_CELL; elsewhere they are skipped
+    with the reason shown (not deselected, so the report says what was not tested)."""
+    if os.environ.get("GRASPCELL_CELL"):
+        return
+    for item in items:
+        if "hardware" in item.keywords:
+            item.add_marker(pytest.mark.skip(reason=HARDWARE_SKIP))
 
 
 @pytest.fixture(autouse=True)
