@@ -78,7 +78,7 @@ def board_tcp_poses(n: int, seed: int, centre=(0.0, 0.0), tilt_deg: float = 20.0
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(n):
-        tcp = pose_to_matrix([centre[0] + rng.uniform(-0.12, 0.12), centre[1] + rng.uniform(-0.08, 0.08),
+        tcp = pose_to_matrix([centre[0] + rng.uniform(-0.20, 0.20), centre[1] + rng.uniform(-0.12, 0.12),
                               rng.uniform(0.30, 0.45), math.pi, 0.0, 0.0])
         tilt = np.radians(rng.uniform(-tilt_deg, tilt_deg, 2))
         turn = np.eye(4)

@@ -38,6 +38,7 @@ class SyntheticRig:
     pixel_noise_px: float = 0.3        # corner detection noise, standard deviation per axis
     robot_noise_m: float = 0.0001      # the UR5's repeatability, +-0.1 mm
     robot_noise_deg: float = 0.01
+    tilt_deg: float = 25.0             # the board tilted up to this much from facing straight up
     spec: BoardSpec = field(default_factory=BoardSpec)
     intrinsics: Intrinsics = PAPER_INTRINSICS
     truth: np.ndarray = field(default_factory=lambda: look_down(0.52, -0.33, 1.22, tilt_deg=4.0))
@@ -52,7 +53,7 @@ class SyntheticRig:
         k = self.intrinsics.matrix()
         base_T_tcp, views = [], []
         while len(base_T_tcp) < n:
-            tilt = rng.uniform(-25, 25, size=2)
+            tilt = rng.uniform(-self.tilt_deg, self.tilt_deg, size=2)
             pose = [rng.uniform(0.35, 0.70), rng.uniform(-0.50, -0.15), rng.uniform(0.30, 0.50),
                     math.pi, 0.0, 0.0]
             tcp = pose_to_matrix(pose) @ _rotation(math.radians(tilt[0]), math.radians(tilt[1]),
