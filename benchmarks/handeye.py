@@ -1,7 +1,7 @@
 """Hand-eye calibration against known truth: how far the recovered camera-to-base transform is from
 the truth, and the residual the fit reports, on synthetic poses and in the simulated cell.
 
-    .venv/bin/python benchmarks/handeye.py --seeds 10 --samples 20 --sim-samples 12
+    .venv/bin/python benchmarks/handeye.py --seeds 10 --samples 20 --sim-seeds 8 --sim-samples 12
 
 - synthetic: adapters/real/handeye_rig.py: a camera 1.2 m above the base tilted 4 degrees, the
   board's corners projected with the paper's D435 intrinsics plus `--pixel-noise` px, the arm's
@@ -95,7 +95,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--samples", type=int, default=20, help="robot poses per synthetic calibration")
     ap.add_argument("--sim-samples", type=int, default=12, help="rendered poses per simulated calibration")
-    ap.add_argument("--sim-seeds", type=int, default=3)
+    ap.add_argument("--sim-seeds", type=int, default=8)
     ap.add_argument("--pixel-noise", type=float, default=0.3)
     ap.add_argument("--robot-noise-mm", type=float, default=0.1)
     ap.add_argument("--robot-noise-deg", type=float, default=0.01)

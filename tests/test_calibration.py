@@ -60,8 +60,8 @@ def test_calibrate_in_the_simulated_cell_recovers_the_cameras_pose(tmp_path, cap
     camera = CameraModel(Intrinsics.d435(), overhead_pose(1.0))      # the pybullet cell's camera: the truth
     w, h = spec.size_m
     on_tcp = pose_to_matrix([-w / 2, -h / 2, 0.05, 0.0, 0.0, 0.0])   # unknown to the calibration
-    reported = board_tcp_poses(12, seed=3)
-    rng = np.random.default_rng(3)
+    reported = board_tcp_poses(12, seed=0)
+    rng = np.random.default_rng(0)
     actual = [m @ pose_to_matrix(list(rng.normal(0, 0.0001, 3)) + list(rng.normal(0, math.radians(0.01), 3)))
               for m in reported]                                    # the arm is off by its repeatability
     frames = render_board_frames(camera, spec, actual, on_tcp, tmp_path / "render")
