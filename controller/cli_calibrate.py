@@ -65,10 +65,11 @@ def dispatch(args: argparse.Namespace) -> int:
     if args.how == "board":
         import cv2
 
-        image = parse_board(args.board).image()
-        if not cv2.imwrite(args.out, image):
+        spec = parse_board(args.board)
+        if not cv2.imwrite(args.out, spec.image()):
             raise BadInput(f"--out {args.out}: cannot write a PNG there")
-        print(f"{args.out}: print at 100% ({args.board}); glue flat onto something stiff")
+        print(f"{args.out}: {spec.squares_x}x{spec.squares_y} squares; print it so that a square measures "
+              f"{spec.square_m * 1000:g} mm, glue it flat onto something stiff")
         return 0
     cfg = resolve_config(args, {})
     if cfg.world.type != "real":

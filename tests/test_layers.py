@@ -5,7 +5,7 @@
     controller.*                the application: may import everything below it
 
 and the heavy dependencies stay in their rooms: torch only under `policies/fcn/`, pybullet only under
-`adapters/pybullet/`. Every import counts, also those inside functions and under TYPE_CHECKING:
+`adapters/pybullet/`, the real cell's device libraries only under `adapters/real/`. Every import counts, also those inside functions and under TYPE_CHECKING:
 an arrow is an arrow whenever it is followed. No module imports another that imports it back.
 """
 
@@ -18,6 +18,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("controller", "adapters", "policies")
+DEVICE_LIBRARIES = ("rtde_control", "rtde_receive", "dashboard_client", "pymodbus", "pyrealsense2")  # graspcell[real]
 
 
 def _module_name(path: Path) -> str:
@@ -69,6 +70,8 @@ def _allowed(source: str, target: str) -> bool:
         return _within(source, "policies.fcn")
     if _within(target, "pybullet") or _within(target, "pybullet_data"):
         return _within(source, "adapters.pybullet")
+    if any(_within(target, lib) for lib in DEVICE_LIBRARIES):
+        return _within(source, "adapters.real")
     if not any(_within(target, pkg) for pkg in PACKAGES):
         return True  # the standard library and third-party packages
     if target in PACKAGES:
@@ -118,6 +121,8 @@ def test_no_import_runs_in_a_circle():
     ("adapters.pybullet.bodies", "pybullet", True),
     ("controller.runner", "adapters.base", True),
     ("controller.cli", "tests.conftest", False),
+    ("controller.cli_calibrate", "pyrealsense2", False),
+    ("adapters.real.rg6_modbus", "pymodbus.client", True),
 ])
 def test_the_rule_itself(source, target, allowed):
     assert _allowed(source, target) is allowed

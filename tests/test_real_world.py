@@ -61,3 +61,14 @@ def test_the_pick_cycle_runs_on_the_real_adapters(tmp_path, recording):
     assert all(d[2] == pytest.approx(TABLE_Z + arm.floor_clearance_m) for d in descents)
     # the RG6 was driven with omni4's then omni2's force and opening (stroke + their fingertip offset)
     assert (300, 1600, 1) in box.commands
+
+
+def test_graspcell_run_on_the_worked_example_names_what_it_cannot_reach(capsys):
+    from controller.cli import main
+
+    # nothing listens on loopback's RTDE port: ur-rtde refuses at once
+    code = main(["run", "--config", "config/cells/ur5_rg6_d435.toml", "--set", "world.arm.host=127.0.0.1",
+                 "--set", "bus.enabled=false", "--set", "policy.type=heuristic", "--log-level", "error"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1
+    assert err[-1].startswith("graspcell run: UR5 at 127.0.0.1:30004 not reachable")
