@@ -8,14 +8,21 @@ the RG6's, and an action callback that moves the jaw and sets the busy and grip-
 from __future__ import annotations
 
 import asyncio
+import gc
 import threading
+import warnings
 
+from pymodbus.constants import ExcCodes
 from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
 from adapters.real import rg6_modbus as rg
 
 DEVICE_ID = 65
+
+
+async def _no_such_tool(*_):
+    return ExcCodes.GATEWAY_NO_RESPONSE
 
 
 class RG6Box:
@@ -34,6 +41,7 @@ class RG6Box:
         self._thread = threading.Thread(target=self._loop.run_forever, daemon=True)
         self._server: ModbusTcpServer | None = None
         self._regs: list[int] | None = None
+        self._connections: list = []          # every connection the server accepted
 
     # ------------------------------------------------------------ lifecycle
     def __enter__(self) -> "RG6Box":
@@ -46,16 +54,33 @@ class RG6Box:
         self._loop.call_soon_threadsafe(self._loop.stop)
         self._thread.join(5)
         self._loop.close()
+        # pymodbus 3.16's server now and then orphans the transport of a connection its client
+        # re-opened (tests/test_real_rg6.py's dropped link); collected here, the server's own leak
+        # is not reported as the next test's. The driver's sockets are closed before this runs.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ResourceWarning)
+            gc.collect()
 
     def _run(self, coro):
         return asyncio.run_coroutine_threadsafe(coro, self._loop).result(5)
 
     def start(self) -> None:
-        """Serve (again) on `port`: after `stop`, on the same port, as a rebooted box would."""
+        """Serve on `port` (0: a free one)."""
         async def serve():
             device = SimDevice(id=DEVICE_ID, simdata=[SimData(0, count=1600, datatype=DataType.REGISTERS)],
                                action=self._action)
-            server = ModbusTcpServer(device, address=("127.0.0.1", self.port))
+            # id 0: every other device id, answered as the Compute Box's gateway does for a tool
+            # that is not there
+            others = SimDevice(id=0, simdata=[SimData(0, count=1600, datatype=DataType.REGISTERS)],
+                               action=_no_such_tool)
+            server = ModbusTcpServer([device, others], address=("127.0.0.1", self.port))
+            accept = server.handle_new_connection
+
+            def accepted():
+                connection = accept()
+                self._connections.append(connection)
+                return connection
+            server.handle_new_connection = accepted
             asyncio.ensure_future(server.serve_forever())
             for _ in range(200):
                 if server.transport is not None:
@@ -65,11 +90,28 @@ class RG6Box:
             self._server = server
         self._run(serve())
 
+    def drop_connections(self) -> None:
+        """Close every connection from the box's side (a box that rebooted or a cable pulled and put
+        back): the clients learn of it at their next request."""
+        async def drop():
+            for connection in list(self._server.active_connections.values()):
+                connection.close()
+        self._run(drop())
+
     def stop(self) -> None:
         """Drop every connection and stop listening."""
         if self._server is not None:
             server, self._server = self._server, None
-            self._run(server.shutdown())
+
+            async def shutdown():
+                await server.shutdown()
+                # pymodbus 3.16 can leave an accepted connection's transport open past shutdown
+                for connection in self._connections:
+                    if connection.transport is not None:
+                        connection.transport.close()
+                self._connections.clear()
+
+            self._run(shutdown())
 
     # ------------------------------------------------------------ the gripper
     async def _action(self, fc, start, address, count, regs, values):

@@ -75,8 +75,7 @@ def test_out_of_range_requests_are_refused_before_anything_is_sent(box, width, f
 def test_a_dropped_link_is_reconnected_once_and_a_dead_box_named(box):
     driver = driver_for(box)
     driver.move(0.08, 30.0)
-    box.stop()
-    box.start()            # the box comes back on the same port: the next request reconnects
+    box.drop_connections()   # the box drops the link: the next request reconnects
     assert driver.move(0.02, 30.0).width_m == pytest.approx(0.02, abs=1e-4)
     box.stop()             # and stays away: the request fails naming the box
     with pytest.raises(AdapterError, match=rf"RG6 Compute Box at 127.0.0.1:{box.port} not reachable"):
