@@ -167,3 +167,14 @@ def test_a_dropped_link_is_reconnected_and_the_move_sent_again():
 def test_nothing_listening_is_one_line_naming_host_and_port():
     with pytest.raises(AdapterError, match=r"UR5 at 127.0.0.1:30004 not reachable"):
         connect_ur_rtde("127.0.0.1", -1.0)
+
+
+def test_an_unlock_the_controller_refuses_is_a_stop_named_with_the_dashboards_port():
+    robot = FakeRobot()
+    robot.protective_below_z = 0.32
+    arm = arm_on(robot, unlock_after_s=5.0)
+    arm.move([0.5, -0.3, 0.40, *DOWN])
+    arm.descend([0.5, -0.3, 0.25, *DOWN])
+    robot.protective_since = robot.t + 1.0     # the controller counts its 5 s from later than we saw
+    with pytest.raises(ArmStopped, match=r"UR5 at 192.168.1.10:29999: the protective stop was not unlocked"):
+        arm.recover()

@@ -22,6 +22,7 @@ real t_e and a simulated t_e are times of the same motion profile (adapters/core
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass
@@ -108,10 +109,10 @@ class UR5Arm:
     def close(self) -> None:
         if self.link is not None:
             link, self.link = self.link, None
-            link.control.stopScript()
-            link.control.disconnect()
-            link.receive.disconnect()
-            link.dashboard.disconnect()
+            for call in (link.control.stopScript, link.control.disconnect, link.receive.disconnect,
+                         link.dashboard.disconnect):
+                with contextlib.suppress(RuntimeError):   # a link that is already gone has nothing to close
+                    call()
 
     # ------------------------------------------------------------ state
     def stop_state(self) -> str | None:
@@ -239,8 +240,12 @@ class UR5Arm:
         if wait > 0:
             self._sleep(wait)
         dashboard = self._live().dashboard
-        dashboard.closeSafetyPopup()
-        dashboard.unlockProtectiveStop()
+        try:      # the dashboard's commands return nothing and raise when the controller refuses
+            dashboard.closeSafetyPopup()
+            dashboard.unlockProtectiveStop()
+        except RuntimeError as exc:
+            raise ArmStopped(f"UR5 at {self.cfg.host}:{DASHBOARD_PORT}: the protective stop was not unlocked "
+                             f"({exc}); clear it on the pendant") from None
         self._stopped_at = None
         if self.stop_state() is not None:
             raise ArmStopped("UR5: the protective stop did not clear; clear it on the pendant")
