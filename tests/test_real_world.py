@@ -72,3 +72,28 @@ def test_graspcell_run_on_the_worked_example_names_what_it_cannot_reach(capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 1
     assert err[-1].startswith("graspcell run: UR5 at 127.0.0.1:30004 not reachable")
+
+
+def test_capture_keeps_each_frame_with_the_pose_the_arm_reached(tmp_path, recording):
+    import json
+
+    from adapters.real.calibration import BoardSpec
+    from adapters.real.calibration_data import capture_samples
+    from adapters.real.config import ArmConfig, RealSenseConfig
+    from adapters.real.realsense import RealSenseCamera
+
+    robot = FakeRobot()
+    arm = UR5Arm(ArmConfig(), connect=robot.connect, clock=robot.clock, sleep=robot.sleep)
+    arm.open()
+    camera = RealSenseCamera(RealSenseConfig(playback=str(recording), repeat_playback=True))
+    camera.open()
+    poses = [[0.50, -0.30, 0.40, 3.14159, 0.0, 0.0], [0.55, -0.25, 0.45, 3.0, 0.2, 0.0]]
+    try:
+        out = capture_samples(arm.move, arm.tcp_pose, camera.frame, camera.intrinsics, BoardSpec(), poses, tmp_path / "s")
+    finally:
+        camera.close()
+    doc = json.loads((out / "samples.json").read_text())
+    assert doc["format"] == "graspcell.handeye-samples/1" and doc["intrinsics"]["fx"] == pytest.approx(rec.COLOUR[0])
+    for sample, pose in zip(doc["samples"], poses, strict=True):
+        assert sample["tcp_pose"] == pytest.approx(pose)
+    assert all((out / s["image"]).is_file() for s in doc["samples"])
