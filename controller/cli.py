@@ -46,10 +46,11 @@ def build_parser() -> argparse.ArgumentParser:
     _bus_client_parsers(sub)
     _eval_parser(sub)
     _train_parser(sub)
-    from controller import cli_collect, cli_reproduce
+    from controller import cli_calibrate, cli_collect, cli_reproduce
 
     cli_collect.add_parsers(sub)
     cli_reproduce.add_parser(sub)
+    cli_calibrate.add_parsers(sub)
     return p
 
 
@@ -93,6 +94,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         from controller import cli_reproduce
 
         return cli_reproduce.dispatch(args)
+    if args.verb == "calibrate":
+        from controller import cli_calibrate
+
+        return cli_calibrate.dispatch(args)
     if args.verb == "eval":
         return _eval(args)
     if args.verb in ("watch", "send", "dashboard"):
