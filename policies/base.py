@@ -43,6 +43,30 @@ def fingers_in_bin(grasp: Grasp, observation: Observation) -> bool:
     return bool(open_fingers_inside(grasp.u, grasp.v, grasp.angle, span, region))
 
 
+def floor_depth(depth: np.ndarray) -> float | None:
+    """The bin floor's depth in a bin-region depth image: the farthest thing in the bin (the 95th
+    percentile of every 4th pixel's valid depth, so a few far outliers do not decide it); None when
+    no pixel has a depth."""
+    sample = depth[::4, ::4]
+    seen = sample[np.isfinite(sample) & (sample > 0)]
+    return float(np.percentile(seen, 95)) if seen.size else None
+
+
+def above_floor(observation: Observation, u: np.ndarray, v: np.ndarray, min_height_m: float) -> np.ndarray:
+    """Per centre (u, v): whether the depth there is at least `min_height_m` nearer than the bin floor,
+    i.e. something stands there. All True when the frame has no depth (nothing to judge by)."""
+    if observation.depth is None:
+        return np.ones(np.shape(u), bool)
+    u0, v0, u1, v1 = observation.search_region
+    floor = floor_depth(observation.depth[v0:v1, u0:u1])
+    if floor is None:
+        return np.ones(np.shape(u), bool)
+    ui = np.clip(np.rint(u).astype(int), 0, observation.width - 1)
+    vi = np.clip(np.rint(v).astype(int), 0, observation.height - 1)
+    d = observation.depth[vi, ui]
+    return np.isfinite(d) & (d > 0) & (d < floor - min_height_m)
+
+
 def tool_target(grasp: Grasp, observation: Observation, pick_height_m: float | None = None) -> ToolTarget:
     """Where the tool goes for `grasp`: the table point seen at its pixel (depth there, or the
     camera's distance to the table where depth is missing) and the jaws' yaw; with

@@ -33,7 +33,7 @@ from pydantic import Field, model_validator
 
 from adapters.core.config import CellContext
 from adapters.core.values import Observation
-from policies.base import Grasp, Policy
+from policies.base import Grasp, Policy, floor_depth
 from policies.config import PolicyConfig
 
 #: the frame size the paper's area bounds were chosen for
@@ -125,10 +125,9 @@ class HeuristicPolicy(Policy):
             if observation.depth is None:
                 raise ValueError("policy.segment = 'depth' needs a depth image; this camera gives none")
             depth = observation.depth[v0:v1, u0:u1]
-            seen = depth[::4, ::4][np.isfinite(depth[::4, ::4]) & (depth[::4, ::4] > 0)]
-            if seen.size == 0:
+            floor = floor_depth(depth)
+            if floor is None:
                 return np.zeros(depth.shape, np.uint8)
-            floor = float(np.percentile(seen, 95))   # the floor is the farthest thing in the bin
             return ((depth < floor - self.cfg.min_height_m) & (depth > 0)).astype(np.uint8) * 255
         rgb = observation.rgb[v0:v1, u0:u1]
         if rgb.dtype != np.uint8:

@@ -29,6 +29,11 @@ class LearnedPolicyConfig(PolicyConfig):
     inside_bin: bool = True
     """Drop grasps whose open fingers would land outside the bin region (on its walls), when the
     world reports the fingers' span (`Observation.open_span_px`)."""
+    min_height_m: float | None = Field(default=0.01, ge=0, le=0.5)
+    """Drop grasps centred where the depth image shows bare bin floor (less than this above it, the
+    floor being the farthest thing in the bin): a grasp there closes on nothing. Measured: 48 of the 59
+    empty grasps of a model trained on guided data alone were centred on the floor (docs/results.md).
+    None or 0: off (no depth image: off too)."""
 
 
 class FcnPolicyConfig(LearnedPolicyConfig):

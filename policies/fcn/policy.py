@@ -23,7 +23,7 @@ from adapters.core.config import CellContext
 from adapters.core.values import Observation
 from adapters.core.errors import ModelFileError
 from policies.angles import N_BINS, bins_to_angles
-from policies.base import Grasp, Policy, QualityMap, open_fingers_inside
+from policies.base import Grasp, Policy, QualityMap, above_floor, open_fingers_inside
 from policies.fcn.config import FcnPolicyConfig
 from policies.config import model_path
 from policies.fcn.checkpoint import load_model
@@ -102,18 +102,21 @@ class FcnPolicy(Policy):
         probs, us, vs = self.success_map(observation)
         self.last_quality = QualityMap(probs, us, vs)
         return ranked(probs.reshape(N_BINS, -1), *np.meshgrid(us, vs), observation, self.cfg.max_grasps,
-                      self.cfg.inside_bin)
+                      self.cfg.inside_bin, self.cfg.min_height_m)
 
 
 def ranked(scores: np.ndarray, u: np.ndarray, v: np.ndarray, obs: Observation, limit: int,
-           inside_bin: bool = False) -> list[Grasp]:
+           inside_bin: bool = False, min_height_m: float | None = None) -> list[Grasp]:
     """The `limit` best grasps from (18, P) scores at P centres, those outside the bin dropped; with
-    `inside_bin`, also those whose open fingers would land outside it (policies.base.fingers_in_bin)."""
+    `inside_bin`, also those whose open fingers would land outside it (policies.base.fingers_in_bin);
+    with `min_height_m`, also those centred on bare floor (policies.base.above_floor)."""
     u0, v0, u1, v1 = obs.search_region
     # a crop centred between pixels sits half a pixel off the grid: allow it, then clip to the bin
     inside = (u > u0 - 1) & (u < u1) & (v > v0 - 1) & (v < v1)
     u, v = np.clip(u.ravel(), u0, u1 - 1), np.clip(v.ravel(), v0, v1 - 1)
     keep = np.broadcast_to(inside.ravel()[None, :], scores.shape)
+    if min_height_m:
+        keep = keep & above_floor(obs, u, v, min_height_m)[None, :]
     if inside_bin and obs.open_span_px is not None and obs.bin_region is not None:
         ang = bins_to_angles(np.arange(N_BINS))[:, None]
         keep = keep & open_fingers_inside(u, v, ang, obs.open_span_px, obs.bin_region)

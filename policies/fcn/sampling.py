@@ -108,4 +108,4 @@ class SamplingPolicy(FcnPolicy):
         us = self._rng.uniform(u0, u1 - 1, size=n)
         vs = self._rng.uniform(v0, v1 - 1, size=n)
         probs = self.score(self.crops(observation, us, vs))      # (N, 18)
-        return ranked(probs.T, us, vs, observation, self.cfg.max_grasps, self.cfg.inside_bin)
+        return ranked(probs.T, us, vs, observation, self.cfg.max_grasps, self.cfg.inside_bin, self.cfg.min_height_m)
