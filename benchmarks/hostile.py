@@ -1,0 +1,123 @@
+"""Hostile probe (issue 13's closing figures) on the scripted world: kill -9 of collection and of the
+daemon, `seq` gaps on the status streams over a long run, and malformed bus commands to a live cell.
+
+    .venv/bin/python benchmarks/hostile.py [--seed 0] [--quick] [--parts collect daemon seq commands]
+
+1. collect: `graspcell collect` (config/scripted.toml, paced to <= ~250 attempts/s, a shard every 20
+   attempts) killed with SIGKILL at seeded random moments, each kill followed by `--resume`; after each
+   kill the dataset must validate, and every attempt it held must survive unchanged; at the end one
+   `--resume` to the target, `graspcell dataset validate`, and exact counts (ids 0..target-1, once each).
+2. daemon: `graspcell run --forever --out DIR --set bus.enabled=true` killed with SIGKILL at seeded random
+   moments and started again into the same DIR, as a supervisor would; after each kill DIR/attempts.jsonl
+   must parse line by line (a torn last line at most, which the reader skips) and hold every attempt the
+   cell announced on the bus before the kill (the journal listener runs before the bus publisher); at
+   the end every killed run's attempts must still be in DIR.
+3. seq: a Zenoh client (loopback, scouting off) on a scripted daemon's status streams for a fixed time:
+   messages and gaps in `seq` per key; the daemon's RSS.
+4. commands: malformed commands (benchmarks/hostile_commands.py, seeded) to a live scripted cell, one
+   query each: replies by kind and error class, no-replies, and whether the cell kept cycling; its RSS.
+
+Deterministic given --seed: the kill moments and the payloads (the timings they land on are the
+machine's). Writes benchmarks/results/hostile.json (--results) and prints a table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import random
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from hostile_bus import probe_commands, probe_seq  # noqa: E402
+from hostile_kills import probe_collect, probe_daemon  # noqa: E402
+
+SIZES = {   # full, quick
+    "collect_kills": (30, 5), "collect_target": (4000, 800), "daemon_kills": (20, 4),
+    "seq_s": (90.0, 10.0), "commands": (1000, 200),
+}
+PARTS = ("collect", "daemon", "seq", "commands")
+
+
+def _collect_row(c: dict) -> str:
+    return (f"{c['kills']} kills ({c['kills_during_startup']} in start-up, {c['kills_mid_write']} mid-write), "
+            f"{c['validated_after_each_kill']} validated after the kill; final {c['info_counts']['attempts']}/"
+            f"{c['target']} attempts, {c['rows_in_shards']} rows in {c['info_counts']['shards']} shards, "
+            f"lost {c['lost_count']}, doubled {c['doubled_count']}")
+
+
+def _daemon_row(d: dict) -> str:
+    return (f"{d['kills']} kills; {d['attempts_announced']} attempts announced on the bus, "
+            f"{d['announced_not_in_journal']} missing from attempts.jsonl ({d['attempts_in_journals']} kept); "
+            f"{d['torn_last_lines']} torn last lines, {d['broken_lines']} broken lines; restarts into the same "
+            f"DIR: {d['runs_kept_at_end']} of {d['runs_with_attempts']} killed runs' files kept")
+
+
+def _seq_row(s: dict) -> str:
+    return (f"{s['messages']} messages in {s['duration_s']:g} s on {len(s['keys'])} keys: {s['gaps']} gaps, "
+            f"{s['repeated_or_reordered']} repeats/reorders; daemon RSS {s['rss_after_tenth_mib']} -> "
+            f"{s['rss_end_mib']} MiB ({s['rss_growth_pct']:+}%)")
+
+
+def _commands_row(m: dict) -> str:
+    classes = ", ".join(f"{k} {v}" for k, v in m["by_class"].items())
+    return (f"{m['commands']}: {classes}; accepted {len(m['accepted'])}, no reply {m['no_reply']}; attempts seen "
+            f"{m['attempts_seen_before']} -> {m['attempts_seen_after']}; RSS {m['rss_before_mib']} -> "
+            f"{m['rss_after_mib']} MiB")
+
+
+ROWS = {"collect": ("collect kill -9", _collect_row), "daemon": ("daemon kill -9", _daemon_row),
+        "seq": ("seq gaps", _seq_row), "commands": ("malformed commands", _commands_row)}
+
+
+def _table(doc: dict) -> str:
+    lines = ["| part | figure | ok |", "|---|---|---|"]
+    for part, (title, row) in ROWS.items():
+        if part in doc:
+            lines.append(f"| {title} | {row(doc[part])} | {doc[part]['ok']} |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quick", action="store_true", help="small sizes: about a minute")
+    ap.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS))
+    ap.add_argument("--work", type=Path, default=None, help="keep the datasets, runs and logs here (default: a temporary directory)")
+    ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "hostile.json")
+    for name, (full, _quick) in SIZES.items():
+        ap.add_argument(f"--{name.replace('_', '-')}", type=type(full), default=None, help=f"default {full}")
+    args = ap.parse_args()
+    size = {k: getattr(args, k) if getattr(args, k) is not None else v[1 if args.quick else 0] for k, v in SIZES.items()}
+    doc = {"benchmark": "hostile", "command": "python benchmarks/hostile.py " + " ".join(sys.argv[1:]),
+           "python": platform.python_version(), "seed": args.seed, "sizes": size}
+    t0 = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix="hostile-") as tmp:
+        work = (args.work or Path(tmp)).resolve()
+        work.mkdir(parents=True, exist_ok=True)
+        # one generator per part, so each part's plan depends on the seed alone
+        rng = {p: random.Random(f"{args.seed}/{p}") for p in PARTS}
+        if "collect" in args.parts:
+            doc["collect"] = probe_collect(work, rng["collect"], size["collect_kills"], size["collect_target"])
+        if "daemon" in args.parts:
+            doc["daemon"] = probe_daemon(work, rng["daemon"], size["daemon_kills"])
+        if "seq" in args.parts:
+            doc["seq"] = probe_seq(work, size["seq_s"])
+        if "commands" in args.parts:
+            doc["commands"] = probe_commands(work, rng["commands"], size["commands"])
+    doc["wall_s"] = round(time.monotonic() - t0, 1)
+    doc["ok"] = all(doc[p]["ok"] for p in args.parts)
+    args.results.parent.mkdir(parents=True, exist_ok=True)
+    args.results.write_text(json.dumps(doc, indent=2, default=str) + "\n")
+    print(_table(doc))
+    print(f"hostile: {'ok' if doc['ok'] else 'FOUND SOMETHING'} in {doc['wall_s']} s; {args.results}")
+
+
+if __name__ == "__main__":
+    main()
