@@ -148,3 +148,27 @@ def test_a_second_signal_during_the_run_stops_it_at_once_after_writing_the_resul
     doc = json.loads((tmp_path / "results.json").read_text())
     assert doc["attempts"] == _records(tmp_path / "attempts.jsonl")
     assert 5 <= doc["totals"]["attempts"] == len(doc["attempts"])
+
+
+def test_a_run_started_into_the_dir_of_a_killed_one_keeps_the_killed_runs_files(tmp_path):
+    """Before: the new run opened attempts.jsonl with "w", so a daemon restarted into its --out after a
+    kill -9 (what a supervisor does) wiped every attempt the killed run had kept (found by
+    benchmarks/hostile.py). A finished run's files are still replaced: its results.json holds them."""
+    out = tmp_path / "run"
+    proc = _daemon(out)
+    try:
+        _wait_for_lines(out / "attempts.jsonl", 20)
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+    killed = {name: (out / name).read_bytes() for name in ("attempts.jsonl", "trials.jsonl")}
+    run_job(scripted_config(task={"trials": 1}), out=out, install_signals=False, print_table=lambda _t: None)
+    assert (out / "attempts.cut-1.jsonl").read_bytes() == killed["attempts.jsonl"]
+    assert (out / "trials.cut-1.jsonl").read_bytes() == killed["trials.jsonl"]
+    doc = json.loads((out / "results.json").read_text())
+    assert doc["attempts"] == _records(out / "attempts.jsonl")   # the new run's, and only those
+    assert doc["totals"]["trials"] == 1 and doc["attempts"][0]["attempt"] == 1
+
+    run_job(scripted_config(task={"trials": 1}), out=out, install_signals=False, print_table=lambda _t: None)
+    assert sorted(p.name for p in out.glob("*.jsonl")) == ["attempts.cut-1.jsonl", "attempts.jsonl",
+                                                          "trials.cut-1.jsonl", "trials.jsonl"]

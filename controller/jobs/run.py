@@ -12,7 +12,8 @@ what finished are still written first; further signals until then are only count
 
 With `--out DIR` each finished attempt is appended to DIR/attempts.jsonl as it happens (flushed:
 controller/listeners/journal.py), so a killed run keeps them, and each trial's final summary to
-DIR/trials.jsonl; the scoreboard keeps only running tallies, and results.json's `attempts` and
+DIR/trials.jsonl; a later run into DIR keeps a killed run's files (renamed attempts.cut-K.jsonl,
+trials.cut-K.jsonl). The scoreboard keeps only running tallies, and results.json's `attempts` and
 `trials` are read back from those files at the end, one at a time.
 
 A run any of whose trials was ended by faults (`consecutive_faults_limit` in a row: end reason

@@ -8,7 +8,10 @@ it finished; each finished trial's final summary likewise to `DIR/trials.jsonl`.
     ...
     journal.close()
 
-The files are the run's: existing ones in DIR are replaced when the run starts.
+The files are the run's: those of a finished run in DIR (its results.json holds them) are replaced
+when the run starts. Those of a run that was cut short (no results.json as new as its attempts.jsonl:
+a kill -9, a crash) are kept, renamed attempts.cut-K.jsonl and trials.cut-K.jsonl (K = 1, 2, ...), so
+a daemon a supervisor restarts into its --out never wipes what the killed one kept.
 """
 
 from __future__ import annotations
@@ -17,17 +20,23 @@ import json
 from pathlib import Path
 from typing import Any
 
+import structlog
+
 from controller.listeners.base import CycleListener, CycleView
 from controller.results import jsonable
 
+log = structlog.get_logger("graspcell.run")
+
 JOURNAL_NAME = "attempts.jsonl"
 TRIALS_NAME = "trials.jsonl"
+RESULTS_NAME = "results.json"   # controller/results.py writes it, after the journal is closed
 
 
 class AttemptJournal(CycleListener):
     def __init__(self, out_dir: str | Path):
         self.path = Path(out_dir) / JOURNAL_NAME
         self.trials_path = Path(out_dir) / TRIALS_NAME
+        keep_cut_short(Path(out_dir))
         self._file = open(self.path, "w", encoding="utf-8")   # noqa: SIM115 - closed by close()
         self._trials = open(self.trials_path, "w", encoding="utf-8")   # noqa: SIM115
         self.lines = 0
@@ -44,6 +53,30 @@ class AttemptJournal(CycleListener):
         for f in (self._file, self._trials):
             if not f.closed:
                 f.close()
+
+
+def keep_cut_short(out_dir: Path) -> Path | None:
+    """Renames the journal files of a run in `out_dir` that ended without its results.json (killed or
+    crashed) to attempts.cut-K.jsonl / trials.cut-K.jsonl; returns the new attempts path, or None when
+    there was nothing to keep (no such file, an empty one, or a finished run's)."""
+    attempts = out_dir / JOURNAL_NAME
+    try:
+        written = attempts.stat()
+    except FileNotFoundError:
+        return None
+    results = out_dir / RESULTS_NAME
+    if written.st_size == 0 or (results.exists() and results.stat().st_mtime_ns >= written.st_mtime_ns):
+        return None
+    k = 1
+    while (out_dir / f"attempts.cut-{k}.jsonl").exists() or (out_dir / f"trials.cut-{k}.jsonl").exists():
+        k += 1
+    kept = out_dir / f"attempts.cut-{k}.jsonl"
+    attempts.rename(kept)
+    if (out_dir / TRIALS_NAME).exists():
+        (out_dir / TRIALS_NAME).rename(out_dir / f"trials.cut-{k}.jsonl")
+    log.warning("the last run in this --out ended without its results (killed?); its attempts are kept",
+                kept=str(kept), trials=str(out_dir / f"trials.cut-{k}.jsonl"))
+    return kept
 
 
 def _append(f, record: dict[str, Any]) -> None:
