@@ -41,15 +41,20 @@ def _records(path: Path) -> list[dict]:
     return [json.loads(line) for line in lines[:-1]]
 
 
-def test_kill_9_of_a_forever_run_keeps_every_finished_attempt(tmp_path):
-    out = tmp_path / "run"
+def _killed_daemon(out: Path, lines: int) -> int:
+    """A forever run into `out`, SIGKILLed once its attempts.jsonl holds `lines` lines; its return code."""
     proc = _daemon(out)
     try:
-        _wait_for_lines(out / "attempts.jsonl", 50)
+        _wait_for_lines(out / "attempts.jsonl", lines)
     finally:
         proc.kill()
         proc.wait(timeout=10)
-    assert proc.returncode == -signal.SIGKILL
+    return proc.returncode
+
+
+def test_kill_9_of_a_forever_run_keeps_every_finished_attempt(tmp_path):
+    out = tmp_path / "run"
+    assert _killed_daemon(out, 50) == -signal.SIGKILL
     records = _records(out / "attempts.jsonl")
     assert len(records) >= 50
     assert [r["attempt"] for r in records] == list(range(1, len(records) + 1))   # no gap, no repeat
@@ -155,12 +160,7 @@ def test_a_run_started_into_the_dir_of_a_killed_one_keeps_the_killed_runs_files(
     kill -9 (what a supervisor does) wiped every attempt the killed run had kept (found by
     benchmarks/hostile.py). A finished run's files are still replaced: its results.json holds them."""
     out = tmp_path / "run"
-    proc = _daemon(out)
-    try:
-        _wait_for_lines(out / "attempts.jsonl", 20)
-    finally:
-        proc.kill()
-        proc.wait(timeout=10)
+    _killed_daemon(out, 20)
     killed = {name: (out / name).read_bytes() for name in ("attempts.jsonl", "trials.jsonl")}
     run_job(scripted_config(task={"trials": 1}), out=out, install_signals=False, print_table=lambda _t: None)
     assert (out / "attempts.cut-1.jsonl").read_bytes() == killed["attempts.jsonl"]
