@@ -18,7 +18,8 @@ daemon, `seq` gaps on the status streams over a long run, and malformed bus comm
    query each: replies by kind and error class, no-replies, and whether the cell kept cycling; its RSS.
 
 Deterministic given --seed: the kill moments and the payloads (the timings they land on are the
-machine's). Writes benchmarks/results/hostile.json (--results) and prints a table.
+machine's). Full size about 4.5 minutes on 2 busy cores, --quick about one. Writes
+benchmarks/results/hostile.json (hostile_quick.json with --quick; or --results) and prints a table.
 """
 
 from __future__ import annotations
@@ -90,10 +91,12 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="small sizes: about a minute")
     ap.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS))
     ap.add_argument("--work", type=Path, default=None, help="keep the datasets, runs and logs here (default: a temporary directory)")
-    ap.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "hostile.json")
+    ap.add_argument("--results", type=Path, default=None,
+                    help="default benchmarks/results/hostile.json (hostile_quick.json with --quick)")
     for name, (full, _quick) in SIZES.items():
         ap.add_argument(f"--{name.replace('_', '-')}", type=type(full), default=None, help=f"default {full}")
     args = ap.parse_args()
+    args.results = args.results or ROOT / "benchmarks" / "results" / f"hostile{'_quick' if args.quick else ''}.json"
     size = {k: getattr(args, k) if getattr(args, k) is not None else v[1 if args.quick else 0] for k, v in SIZES.items()}
     doc = {"benchmark": "hostile", "command": "python benchmarks/hostile.py " + " ".join(sys.argv[1:]),
            "python": platform.python_version(), "seed": args.seed, "sizes": size}
