@@ -68,9 +68,10 @@ def _seq_row(s: dict) -> str:
 
 def _commands_row(m: dict) -> str:
     classes = ", ".join(f"{k} {v}" for k, v in m["by_class"].items())
-    return (f"{m['commands']}: {classes}; accepted {len(m['accepted'])}, no reply {m['no_reply']}; attempts seen "
-            f"{m['attempts_seen_before']} -> {m['attempts_seen_after']}; RSS {m['rss_before_mib']} -> "
-            f"{m['rss_after_mib']} MiB")
+    return (f"{m['commands']} in {m['wall_s']:g} s: {classes}; accepted {len(m['accepted'])}, no reply "
+            f"{m['no_reply']}; attempts on the bus during them {m['attempts_seen_before']} -> "
+            f"{m['attempts_seen_after']}; RSS {m['rss_before_mib']} -> {m['rss_after_mib']} MiB "
+            f"({m['rss_idle_after_mib']} after as long idle)")
 
 
 ROWS = {"collect": ("collect kill -9", _collect_row), "daemon": ("daemon kill -9", _daemon_row),

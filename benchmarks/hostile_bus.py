@@ -110,9 +110,9 @@ def probe_commands(work: Path, rng: random.Random, n: int) -> dict[str, Any]:
         wall = time.monotonic() - t0
         rss_curve.append((n, round(rss_mib(proc.pid), 2)))
         after, rss_after = _status(querier), rss_mib(proc.pid)
+        attempts_after = sum(1 for _ in tap.seen_attempts())
         time.sleep(max(3.0, wall))   # as long again without commands: growth that goes on is not theirs
         rss_idle = rss_mib(proc.pid)
-        attempts_after = sum(1 for _ in tap.seen_attempts())
         alive = proc.poll() is None
         querier.undeclare()
         rc = stop(proc)
