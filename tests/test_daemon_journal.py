@@ -172,3 +172,22 @@ def test_a_run_started_into_the_dir_of_a_killed_one_keeps_the_killed_runs_files(
     run_job(scripted_config(task={"trials": 1}), out=out, install_signals=False, print_table=lambda _t: None)
     assert sorted(p.name for p in out.glob("*.jsonl")) == ["attempts.cut-1.jsonl", "attempts.jsonl",
                                                           "trials.cut-1.jsonl", "trials.jsonl"]
+
+
+def test_only_the_files_of_a_run_that_ended_without_results_are_kept(tmp_path):
+    from controller.listeners.journal import keep_cut_short
+
+    (tmp_path / "attempts.jsonl").write_text("")                       # killed before its first attempt,
+    (tmp_path / "trials.jsonl").write_text('{"trial": 1, "done": true}\n')   # after a trial with none
+    assert keep_cut_short(tmp_path) == 1
+    assert (tmp_path / "trials.cut-1.jsonl").read_text() == '{"trial": 1, "done": true}\n'
+    assert (tmp_path / "attempts.cut-1.jsonl").read_text() == ""
+    assert not (tmp_path / "attempts.jsonl").exists()
+
+    (tmp_path / "attempts.jsonl").write_text('{"attempt": 1}\n')
+    (tmp_path / "results.json").write_text("{}\n")                       # written after: a finished run
+    os.utime(tmp_path / "results.json", ns=(time.time_ns() + 10**9,) * 2)
+    assert keep_cut_short(tmp_path) is None
+    assert (tmp_path / "attempts.jsonl").exists() and not (tmp_path / "attempts.cut-2.jsonl").exists()
+
+    assert keep_cut_short(tmp_path / "nothing-here") is None

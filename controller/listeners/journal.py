@@ -9,7 +9,7 @@ it finished; each finished trial's final summary likewise to `DIR/trials.jsonl`.
     journal.close()
 
 The files are the run's: those of a finished run in DIR (its results.json holds them) are replaced
-when the run starts. Those of a run that was cut short (no results.json as new as its attempts.jsonl:
+when the run starts. Those of a run that was cut short (no results.json as new as its files:
 a kill -9, a crash) are kept, renamed attempts.cut-K.jsonl and trials.cut-K.jsonl (K = 1, 2, ...), so
 a daemon a supervisor restarts into its --out never wipes what the killed one kept.
 """
@@ -55,28 +55,32 @@ class AttemptJournal(CycleListener):
                 f.close()
 
 
-def keep_cut_short(out_dir: Path) -> Path | None:
+def keep_cut_short(out_dir: Path) -> int | None:
     """Renames the journal files of a run in `out_dir` that ended without its results.json (killed or
-    crashed) to attempts.cut-K.jsonl / trials.cut-K.jsonl; returns the new attempts path, or None when
-    there was nothing to keep (no such file, an empty one, or a finished run's)."""
-    attempts = out_dir / JOURNAL_NAME
-    try:
-        written = attempts.stat()
-    except FileNotFoundError:
+    crashed) to attempts.cut-K.jsonl / trials.cut-K.jsonl; returns K, or None when there was nothing to
+    keep (no such files, empty ones, or a finished run's: results.json written after both)."""
+    names = (JOURNAL_NAME, TRIALS_NAME)
+    found = {name: (out_dir / name).stat() for name in names if (out_dir / name).exists()}
+    if not any(st.st_size for st in found.values()):
         return None
     results = out_dir / RESULTS_NAME
-    if written.st_size == 0 or (results.exists() and results.stat().st_mtime_ns >= written.st_mtime_ns):
+    # results.json is written after the journal is closed; timestamps only move on between two runs
+    if results.exists() and all(results.stat().st_mtime_ns >= st.st_mtime_ns for st in found.values()):
         return None
     k = 1
-    while (out_dir / f"attempts.cut-{k}.jsonl").exists() or (out_dir / f"trials.cut-{k}.jsonl").exists():
+    while any((out_dir / _cut(name, k)).exists() for name in names):
         k += 1
-    kept = out_dir / f"attempts.cut-{k}.jsonl"
-    attempts.rename(kept)
-    if (out_dir / TRIALS_NAME).exists():
-        (out_dir / TRIALS_NAME).rename(out_dir / f"trials.cut-{k}.jsonl")
-    log.warning("the last run in this --out ended without its results (killed?); its attempts are kept",
-                kept=str(kept), trials=str(out_dir / f"trials.cut-{k}.jsonl"))
-    return kept
+    for name in found:
+        (out_dir / name).rename(out_dir / _cut(name, k))
+    log.warning("the last run in this --out ended without its results (killed?); its files are kept",
+                kept=[str(out_dir / _cut(name, k)) for name in found])
+    return k
+
+
+def _cut(name: str, k: int) -> str:
+    """attempts.jsonl -> attempts.cut-K.jsonl"""
+    stem, _, ext = name.partition(".")
+    return f"{stem}.cut-{k}.{ext}"
 
 
 def _append(f, record: dict[str, Any]) -> None:
