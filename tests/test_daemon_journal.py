@@ -191,3 +191,11 @@ def test_only_the_files_of_a_run_that_ended_without_results_are_kept(tmp_path):
     assert (tmp_path / "attempts.jsonl").exists() and not (tmp_path / "attempts.cut-2.jsonl").exists()
 
     assert keep_cut_short(tmp_path / "nothing-here") is None
+
+
+def test_the_reader_of_attempts_jsonl_leaves_out_a_torn_last_line(tmp_path):
+    from controller.results import iter_journal
+
+    path = tmp_path / "attempts.jsonl"
+    path.write_bytes(b'{"attempt": 1}\n{"attempt": 2}\n{"attempt": 3, "trial"')   # a write cut by a kill
+    assert list(iter_journal(path)) == [{"attempt": 1}, {"attempt": 2}]
