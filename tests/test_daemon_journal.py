@@ -41,15 +41,20 @@ def _records(path: Path) -> list[dict]:
     return [json.loads(line) for line in lines[:-1]]
 
 
-def test_kill_9_of_a_forever_run_keeps_every_finished_attempt(tmp_path):
-    out = tmp_path / "run"
+def _killed_daemon(out: Path, lines: int) -> int:
+    """A forever run into `out`, SIGKILLed once its attempts.jsonl holds `lines` lines; its return code."""
     proc = _daemon(out)
     try:
-        _wait_for_lines(out / "attempts.jsonl", 50)
+        _wait_for_lines(out / "attempts.jsonl", lines)
     finally:
         proc.kill()
         proc.wait(timeout=10)
-    assert proc.returncode == -signal.SIGKILL
+    return proc.returncode
+
+
+def test_kill_9_of_a_forever_run_keeps_every_finished_attempt(tmp_path):
+    out = tmp_path / "run"
+    assert _killed_daemon(out, 50) == -signal.SIGKILL
     records = _records(out / "attempts.jsonl")
     assert len(records) >= 50
     assert [r["attempt"] for r in records] == list(range(1, len(records) + 1))   # no gap, no repeat
@@ -148,3 +153,49 @@ def test_a_second_signal_during_the_run_stops_it_at_once_after_writing_the_resul
     doc = json.loads((tmp_path / "results.json").read_text())
     assert doc["attempts"] == _records(tmp_path / "attempts.jsonl")
     assert 5 <= doc["totals"]["attempts"] == len(doc["attempts"])
+
+
+def test_a_run_started_into_the_dir_of_a_killed_one_keeps_the_killed_runs_files(tmp_path):
+    """Before: the new run opened attempts.jsonl with "w", so a daemon restarted into its --out after a
+    kill -9 (what a supervisor does) wiped every attempt the killed run had kept (found by
+    benchmarks/hostile.py). A finished run's files are still replaced: its results.json holds them."""
+    out = tmp_path / "run"
+    _killed_daemon(out, 20)
+    killed = {name: (out / name).read_bytes() for name in ("attempts.jsonl", "trials.jsonl")}
+    run_job(scripted_config(task={"trials": 1}), out=out, install_signals=False, print_table=lambda _t: None)
+    assert (out / "attempts.cut-1.jsonl").read_bytes() == killed["attempts.jsonl"]
+    assert (out / "trials.cut-1.jsonl").read_bytes() == killed["trials.jsonl"]
+    doc = json.loads((out / "results.json").read_text())
+    assert doc["attempts"] == _records(out / "attempts.jsonl")   # the new run's, and only those
+    assert doc["totals"]["trials"] == 1 and doc["attempts"][0]["attempt"] == 1
+
+    run_job(scripted_config(task={"trials": 1}), out=out, install_signals=False, print_table=lambda _t: None)
+    assert sorted(p.name for p in out.glob("*.jsonl")) == ["attempts.cut-1.jsonl", "attempts.jsonl",
+                                                          "trials.cut-1.jsonl", "trials.jsonl"]
+
+
+def test_only_the_files_of_a_run_that_ended_without_results_are_kept(tmp_path):
+    from controller.listeners.journal import keep_cut_short
+
+    (tmp_path / "attempts.jsonl").write_text("")                       # killed before its first attempt,
+    (tmp_path / "trials.jsonl").write_text('{"trial": 1, "done": true}\n')   # after a trial with none
+    assert keep_cut_short(tmp_path) == 1
+    assert (tmp_path / "trials.cut-1.jsonl").read_text() == '{"trial": 1, "done": true}\n'
+    assert (tmp_path / "attempts.cut-1.jsonl").read_text() == ""
+    assert not (tmp_path / "attempts.jsonl").exists()
+
+    (tmp_path / "attempts.jsonl").write_text('{"attempt": 1}\n')
+    (tmp_path / "results.json").write_text("{}\n")                       # written after: a finished run
+    os.utime(tmp_path / "results.json", ns=(time.time_ns() + 10**9,) * 2)
+    assert keep_cut_short(tmp_path) is None
+    assert (tmp_path / "attempts.jsonl").exists() and not (tmp_path / "attempts.cut-2.jsonl").exists()
+
+    assert keep_cut_short(tmp_path / "nothing-here") is None
+
+
+def test_the_reader_of_attempts_jsonl_leaves_out_a_torn_last_line(tmp_path):
+    from controller.results import iter_journal
+
+    path = tmp_path / "attempts.jsonl"
+    path.write_bytes(b'{"attempt": 1}\n{"attempt": 2}\n{"attempt": 3, "trial"')   # a write cut by a kill
+    assert list(iter_journal(path)) == [{"attempt": 1}, {"attempt": 2}]
