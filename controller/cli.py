@@ -242,6 +242,8 @@ def _train_parser(sub) -> None:
     t.add_argument("--alexnet", metavar="FILE", default="", help="torchvision AlexNet weights for --arch paper (frozen)")
     t.add_argument("--threads", type=int, metavar="N", help="torch threads (default: all cores)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar (one line per epoch only)")
+    t.add_argument("--nproc", type=int, default=1, metavar="N", help="N processes on this host, DDP over gloo "
+                   "(default: 1; several hosts: torchrun, see docs/learning.md)")
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -261,7 +263,7 @@ def _train(args: argparse.Namespace) -> int:
     train_job(args.data, args.out, val_split=args.val_split, epochs=args.epochs, seed=args.seed,
               architecture=args.arch, batch_size=args.batch_size, lr=args.lr, patience=args.patience,
               augment=not args.no_augment, alexnet_weights=args.alexnet, threads=args.threads,
-              class_weight=args.class_weight,
+              class_weight=args.class_weight, nproc=args.nproc,
               progress=not args.no_progress)
     return 0
 

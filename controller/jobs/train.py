@@ -2,10 +2,14 @@
 
     graspcell train --data data/2Finger-RigidSoft-5K --out models/rigidsoft
     graspcell train --data data/toys:50% --data data/ycb:100% --out models/mix --epochs 30 --seed 1
+    graspcell train --data data/rs --out models/rs --nproc 2        # two processes, DDP over gloo
+    torchrun --nnodes 2 --nproc-per-node 2 --rdzv-backend c10d --rdzv-endpoint HOST0:29400 \
+        -m controller.cli train --data data/rs --out models/rs   # on each host (docs/learning.md)
 
 Writes MODEL.safetensors, its sidecar MODEL.json (architecture, angle bins, input size, datasets with
-fractions and class balance, seed, validation metrics, training settings and history, code version)
-and MODEL.curves.png (loss and validation accuracy per epoch).
+fractions and class balance, seed, validation metrics, training settings and history, world size,
+code version) and MODEL.curves.png (loss and validation accuracy per epoch). Over several processes
+(`--nproc N` here, or torchrun's), every process runs `train_rank` and rank 0 writes the model.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import datetime as dt
 import json
 import platform
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -32,30 +37,132 @@ def open_datasets(specs: list[str], val_split: float, seed: int):
     return DataMix.open(specs, val_split=val_split, seed=seed)
 
 
+@dataclass(frozen=True)
+class TrainRequest:
+    """What `graspcell train` was asked for: the same in every process of a run."""
+
+    data: list[str]
+    out: str
+    val_split: float = 0.1
+    epochs: int = 20
+    seed: int = 0
+    architecture: str = "fast"
+    batch_size: int = 128
+    """Samples per optimiser step over all processes together (each takes its share)."""
+    lr: float | None = None
+    patience: int = 4
+    augment: bool = True
+    alexnet_weights: str = ""
+    threads: int | None = None
+    """torch threads per process; None: the cores (shared out among this host's processes)."""
+    class_weight: str = "none"
+    progress: bool = True
+    nproc: int = 1
+
+
 def train_job(data: list[str], out: str | Path, *, val_split: float = 0.1, epochs: int = 20, seed: int = 0,
               architecture: str = "fast", batch_size: int = 128, lr: float | None = None, patience: int = 4,
               augment: bool = True, alexnet_weights: str = "", threads: int | None = None, class_weight: str = "none",
-              progress: bool = True, echo: Callable[[str], None] = print) -> dict[str, Any]:
-    """Train and save; returns the sidecar written."""
+              progress: bool = True, nproc: int = 1, echo: Callable[[str], None] = print) -> dict[str, Any]:
+    """Train and save; returns the sidecar written. `nproc` > 1: that many processes on this host;
+    under torchrun (WORLD_SIZE > 1 in the environment), this process is one rank of torchrun's run."""
     from policies.fcn import checkpoint
+
+    req = TrainRequest(list(data), str(out), val_split, epochs, seed, architecture, batch_size, lr, patience,
+                       augment, alexnet_weights, threads, class_weight, progress, nproc)
+    _check(req)
+    if nproc > 1:
+        from policies.fcn.launch import run_processes
+
+        run_processes(train_rank, (req,), nproc, echo)
+        return json.loads(checkpoint.sidecar_path(checkpoint.weights_path(out)).read_text(encoding="utf-8"))
+    from policies.fcn.distributed import launched
+
+    if launched():
+        return _torchrun_rank(req, echo)
+    return _train_and_save(req, None, echo)
+
+
+def _check(req: TrainRequest) -> None:
+    """The arguments, before any process starts or any data is read."""
+    from policies.fcn import checkpoint
+    from policies.fcn.distributed import launched
     from policies.fcn.network import ARCHITECTURES
+
+    if req.epochs < 1:
+        raise BadInput(f"--epochs {req.epochs}: must be at least 1")
+    if req.batch_size < 1:
+        raise BadInput(f"--batch-size {req.batch_size}: must be at least 1")
+    if req.nproc < 1:
+        raise BadInput(f"--nproc {req.nproc}: must be at least 1")
+    if req.nproc > req.batch_size:
+        raise BadInput(f"--nproc {req.nproc}: more processes than --batch-size {req.batch_size} samples a step")
+    if req.nproc > 1 and launched():
+        raise BadInput(f"--nproc {req.nproc}: under torchrun the processes are torchrun's (--nproc-per-node); "
+                       "leave --nproc out")
+    if req.architecture not in ARCHITECTURES:
+        raise BadInput(f"--arch {req.architecture}: allowed: {', '.join(ARCHITECTURES)}")
+    if req.class_weight not in ("none", "balanced"):
+        raise BadInput(f"--class-weight {req.class_weight}: allowed: none, balanced")
+    if req.alexnet_weights and req.architecture != "paper":
+        raise BadInput("--alexnet: only the `paper` architecture has an AlexNet backbone; add --arch paper")
+    weights = checkpoint.weights_path(req.out)
+    if weights.exists() and weights.is_dir():
+        raise BadInput(f"--out {req.out}: is a directory; give a model file path such as models/mine")
+
+
+def train_rank(req: TrainRequest) -> None:
+    """One process of `--nproc N` (started by policies/fcn/launch.py, which reports its failures)."""
+    from controller import logs
+
+    logs.configure("auto", "warning")
+    _as_rank(req, print)
+
+
+def _torchrun_rank(req: TrainRequest, echo: Callable[[str], None]) -> dict[str, Any] | None:
+    """One process of torchrun's run: a failure becomes this rank's one line (the CLI prints it)."""
+    from policies.fcn.launch import one_line
+
+    try:
+        return _as_rank(req, echo)
+    except BaseException as exc:  # noqa: BLE001 - one line whatever the failure
+        raise one_line(exc) from None
+
+
+def _as_rank(req: TrainRequest, echo: Callable[[str], None]) -> dict[str, Any] | None:
+    from policies.fcn.distributed import join_group, leave_group
+
+    world = join_group()
+    try:
+        return _train_and_save(req, world, echo if world.main else _quiet)
+    finally:
+        leave_group(world)
+
+
+def _quiet(_: str) -> None:
+    """Only rank 0 speaks."""
+
+
+def _same_data_everywhere(mix, world) -> None:
+    """Every process must see the same datasets (counts and shards), or the parts and the split would differ."""
+    mine = [(d["path"], d["rows"], d["train_pos"], d["train_neg"], d["val_pos"], d["val_neg"], len(s.shards))
+            for d, s in zip(mix.describe(), mix.sources)]
+    for rank, theirs in enumerate(world.gather(mine)):
+        if theirs != mine:
+            raise DatasetError(f"rank {rank} sees other data than this process ({theirs} against {mine}, as "
+                               "path, rows, train/val successes and failures, shards): every host must hold "
+                               "the same datasets at the same paths")
+
+
+def _train_and_save(req: TrainRequest, world, echo: Callable[[str], None]) -> dict[str, Any] | None:
+    """Open the data, train (as one process of `world` when given), and save on rank 0; the sidecar written."""
+    from policies.fcn import checkpoint
     from policies.fcn.train import TrainSettings, history_dicts, plot_curves, settings_dict, train
 
-    if epochs < 1:
-        raise BadInput(f"--epochs {epochs}: must be at least 1")
-    if batch_size < 1:
-        raise BadInput(f"--batch-size {batch_size}: must be at least 1")
-    if architecture not in ARCHITECTURES:
-        raise BadInput(f"--arch {architecture}: allowed: {', '.join(ARCHITECTURES)}")
-    if class_weight not in ("none", "balanced"):
-        raise BadInput(f"--class-weight {class_weight}: allowed: none, balanced")
-    if alexnet_weights and architecture != "paper":
-        raise BadInput("--alexnet: only the `paper` architecture has an AlexNet backbone; add --arch paper")
-    weights = checkpoint.weights_path(out)
-    if weights.exists() and weights.is_dir():
-        raise BadInput(f"--out {out}: is a directory; give a model file path such as models/mine")
-
-    mix = open_datasets(data, val_split, seed)
+    main = world is None or world.main
+    mix = open_datasets(req.data, req.val_split, req.seed)
+    if world is not None:
+        _same_data_everywhere(mix, world)
     n_train, n_val = mix.count("train"), mix.count("val")
     if n_train == 0 or n_val == 0:
         raise DatasetError(f"--data: {n_train} training and {n_val} validation attempts; need some of each "
@@ -67,28 +174,43 @@ def train_job(data: list[str], out: str | Path, *, val_split: float = 0.1, epoch
     echo(f"data: {names}; crops {mix.crop_px} px")
     echo(f"class balance: train {pos_train}/{n_train} successes ({pos_train / n_train:.1%}), "
          f"validation {pos_val}/{n_val} ({pos_val / n_val:.1%})")
-    settings = TrainSettings(architecture=architecture, epochs=epochs, batch_size=batch_size, lr=lr, seed=seed,
-                             patience=patience, augment=augment, alexnet_weights=alexnet_weights, threads=threads,
-                             class_weight=class_weight)
+    threads = req.threads
+    if world is not None:
+        from policies.fcn.distributed import threads_per_process
+
+        threads = threads_per_process(world.local_size, req.threads)
+    settings = TrainSettings(architecture=req.architecture, epochs=req.epochs, batch_size=req.batch_size, lr=req.lr,
+                             seed=req.seed, patience=req.patience, augment=req.augment,
+                             alexnet_weights=req.alexnet_weights, threads=threads, class_weight=req.class_weight)
     start = time.perf_counter()
-    result = train(mix, settings, progress=progress, log=echo)
+    result = train(mix, settings, progress=req.progress and main, log=echo, world=world)
     seconds = time.perf_counter() - start
+    if world is not None:
+        echo(f"{world.size} processes: {result.extra['batch_per_process']} samples a step each, shards "
+             f"{result.extra['shards_per_process']}, training attempts {result.extra['train_attempts_per_process']}")
+    if not main:
+        world.barrier()   # rank 0 writes the model; the run ends when it has
+        return None
     val = result.validation()
     sidecar = checkpoint.make_sidecar(
         result.net, crop_px=mix.crop_px, image_width=mix.image_width,
-        datasets=mix.describe(), seed=seed, val_split=val_split, class_balance=balance,
+        datasets=mix.describe(), seed=req.seed, val_split=req.val_split, class_balance=balance,
         validation=val, training={**settings_dict(settings), "best_epoch": result.best_epoch,
                                   "stopped_early": result.stopped_early, "seconds": round(seconds, 2),
                                   "samples_per_s": round(result.samples_per_s, 1),
+                                  "world_size": world.size if world else 1,
+                                  **({"distributed": result.extra} if world else {}),
                                   "history": history_dicts(result.history)},
         parameters=checkpoint.num_parameters(result.net), code_version=code_version(),
         python=platform.python_version(), created=dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
     )
-    path = checkpoint.save_model(result.net, weights, sidecar)
+    path = checkpoint.save_model(result.net, checkpoint.weights_path(req.out), sidecar)
     curves = plot_curves(result.history, path.with_suffix(".curves.png"),
-                         title=f"{architecture} on {names}")
+                         title=f"{req.architecture} on {names}")
     echo(f"best epoch {val['epoch']}: validation accuracy {val['accuracy']:.3f} "
          f"(balanced {val['balanced_accuracy']:.3f}), loss {val['loss']:.4f}")
     echo(f"wrote {path}, {checkpoint.sidecar_path(path)}, {curves}")
     log.info("model written", path=str(path), validation=val, seconds=round(seconds, 1))
+    if world is not None:
+        world.barrier()
     return json.loads(checkpoint.sidecar_path(path).read_text(encoding="utf-8"))

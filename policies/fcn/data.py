@@ -69,6 +69,7 @@ class Source:
     shards: list[Path]
     crop_px: int
     counts: dict = field(default_factory=dict)  # filled by DataMix.index: train/val x pos/neg
+    shard_train: list[int] = field(default_factory=list)  # training attempts per shard (DataMix.index)
 
     @classmethod
     def open(cls, path: Path, fraction: float) -> "Source":
@@ -130,6 +131,7 @@ class DataMix:
         """One pass over the small columns: counts, class balance, crop sizes, unique attempts."""
         for i, src in enumerate(self.sources):
             c = {"train_pos": 0, "train_neg": 0, "val_pos": 0, "val_neg": 0, "rows": 0}
+            src.shard_train = []
             for shard in src.shards:
                 table = read_shard(shard, INDEX_COLUMNS)
                 attempt = table.column("attempt").to_numpy()
@@ -143,6 +145,7 @@ class DataMix:
                 c["rows"] += len(attempt)
                 c["train_pos"] += int((label & tr).sum()); c["train_neg"] += int((~label & tr).sum())
                 c["val_pos"] += int((label & va).sum()); c["val_neg"] += int((~label & va).sum())
+                src.shard_train.append(int(tr.sum()))
             src.counts = c
 
     def count(self, split: str) -> int:
@@ -159,10 +162,34 @@ class DataMix:
             "code_version": s.info.get("code_version"), **s.counts,
         } for s in self.sources]
 
-    def samples(self, split: str, rng: np.random.Generator | None) -> Iterator[tuple[bytes, float, bool, tuple]]:
-        """(png, angle, label, (shard, attempt)) of the split, shard by shard; shuffled shard order when `rng`."""
+    def shards(self) -> list[tuple[int, Path]]:
+        """(source index, shard) of every shard, in the mix's order."""
+        return [(i, shard) for i, s in enumerate(self.sources) for shard in s.shards]
+
+    def partition(self, parts: int) -> list[Part]:
+        """The shards dealt to `parts` processes, disjoint, each part's training attempts as even as whole
+        shards allow (largest shard first to the part with the fewest so far): the same on every process.
+        DatasetError when a part would hold no training attempt."""
+        sizes = [n for s in self.sources for n in s.shard_train]
+        shards = self.shards()
+        dealt: list[list[int]] = [[] for _ in range(parts)]
+        load = [0] * parts
+        for j in sorted(range(len(shards)), key=lambda j: (-sizes[j], j)):
+            k = min(range(parts), key=lambda k: (load[k], k))
+            dealt[k].append(j)
+            load[k] += sizes[j]
+        if min(load) == 0:
+            raise DatasetError(f"--nproc {parts}: the data has {len(shards)} shards, {sum(1 for n in sizes if n)} "
+                               f"with training attempts; each process reads whole shards of its own, so give at "
+                               f"most that many processes")
+        return [Part(k, parts, [shards[j] for j in sorted(js)], load[k]) for k, js in enumerate(dealt)]
+
+    def samples(self, split: str, rng: np.random.Generator | None,
+                part: Part | None = None) -> Iterator[tuple[bytes, float, bool, tuple]]:
+        """(png, angle, label, (shard, attempt)) of the split, shard by shard (only `part`'s shards when
+        given); shuffled shard order when `rng`."""
         want_val = split == "val"
-        order = [(i, shard) for i, s in enumerate(self.sources) for shard in s.shards]
+        order = self.shards() if part is None else list(part.shards)
         if rng is not None:
             order = [order[j] for j in rng.permutation(len(order))]
         for i, shard in order:
@@ -179,18 +206,20 @@ class DataMix:
                     yield png[j].as_py(), float(ang[j]), bool(lab[j]), (shard, int(attempt[j]))
 
     def batches(self, split: str, *, epoch: int, batch_size: int, input_px: int, augment: bool,
-                ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+                part: Part | None = None, lap: int = 0) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """(N, 3, input_px, input_px) uint8 RGB, (N,) int64 bins, (N,) float32 labels.
 
         Training batches are shuffled through a bounded buffer (seed, epoch); validation batches
-        come in file order without augmentation.
+        come in file order without augmentation. With `part`, only its shards, and the shuffle and
+        augmentation are seeded by its rank and `lap` too (one process's stream).
         """
         train = split == "train"
-        rng = np.random.default_rng([self.seed, epoch]) if train else None
-        stream = self.samples(split, rng)
+        key = [] if part is None else [1000 + part.rank, lap]   # nothing added: one process, as ever
+        rng = np.random.default_rng([self.seed, epoch, *key]) if train else None
+        stream = self.samples(split, rng, part)
         if train:
             stream = _shuffled(stream, SHUFFLE_BUFFER, rng)
-        aug_rng = np.random.default_rng([self.seed, epoch, 1]) if augment else None
+        aug_rng = np.random.default_rng([self.seed, epoch, 1, *key]) if augment else None
         chunk: list[tuple] = []
         for item in stream:
             chunk.append(item)
@@ -199,6 +228,30 @@ class DataMix:
                 chunk = []
         if chunk:
             yield make_batch(chunk, input_px, aug_rng)
+
+
+@dataclass(frozen=True)
+class Part:
+    """The shards one of `of` processes reads (`DataMix.partition`), and the training attempts they hold."""
+
+    rank: int
+    of: int
+    shards: list[tuple[int, Path]]
+    train_attempts: int
+
+    def train_batches(self, mix: DataMix, *, epoch: int, steps: int, batch_size: int, input_px: int,
+                      augment: bool) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Exactly `steps` training batches of this part: every process takes as many optimiser steps
+        (their gradients are averaged at each one). A part that runs out goes round its shards again,
+        reshuffled (a new lap); a part with more attempts leaves its last ones for this epoch."""
+        made = 0
+        for lap in range(steps + 1):
+            for batch in mix.batches("train", epoch=epoch, batch_size=batch_size, input_px=input_px,
+                                     augment=augment, part=self, lap=lap):
+                yield batch
+                made += 1
+                if made == steps:
+                    return
 
 
 def _shuffled(items: Iterator, size: int, rng: np.random.Generator) -> Iterator:

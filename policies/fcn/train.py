@@ -6,6 +6,11 @@ Only the executed bin's (fail, success) pair enters the loss: the other 17 bins 
 gradient at all (the paper's one-hot mask). The learning rate follows the paper's schedule
 lr = 1e-4 + 9e-4 * exp(-step / 1000) unless a constant rate is given. The weights kept are those of
 the epoch with the lowest validation loss; training stops after `patience` epochs without a better one.
+
+Given a `World` (policies/fcn/distributed.py), this is one process of several: it reads its own part
+of the shards, takes batch_size / N samples a step, and its gradients are averaged with the others'
+(DDP), so the run takes the steps one process would; validation sums every process's part, so the
+split and the metrics are those of one process.
 """
 
 from __future__ import annotations
@@ -14,14 +19,17 @@ import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
-from policies.fcn.data import DataMix
+from policies.fcn.data import DataMix, Part
 from policies.fcn.network import GraspFCN, build, load_alexnet_features
+
+if TYPE_CHECKING:  # pragma: no cover
+    from policies.fcn.distributed import World
 
 
 @dataclass
@@ -103,16 +111,17 @@ class TrainResult:
         return {"epoch": b.epoch, "loss": b.val_loss, "accuracy": b.val_acc, "balanced_accuracy": b.val_balanced_acc}
 
 
-def evaluate(net: GraspFCN, mix: DataMix, batch_size: int,
-             weight: torch.Tensor | None = None) -> tuple[float, float, float]:
+def evaluate(net: GraspFCN, mix: DataMix, batch_size: int, weight: torch.Tensor | None = None,
+             world: World | None = None, part: Part | None = None) -> tuple[float, float, float]:
     """Validation (loss, accuracy, balanced accuracy) on the executed bins, no augmentation;
-    the loss weighted by `weight` as in training."""
+    the loss weighted by `weight` as in training. With `world`, each process counts its `part` and
+    the counts are summed: the metrics of the whole split."""
     net.eval()
     total, loss_sum, correct = 0, 0.0, 0
     tp = fn = tn = fp = 0
     with torch.inference_mode():
         for images, bins, labels in mix.batches("val", epoch=0, batch_size=batch_size,
-                                                 input_px=net.input_px, augment=False):
+                                                 input_px=net.input_px, augment=False, part=part):
             pair = executed_pair(net.logits(torch.from_numpy(images)), torch.from_numpy(bins))
             y = torch.from_numpy(labels).long()
             loss_sum += float(F.cross_entropy(pair, y, weight=weight, reduction="sum"))
@@ -121,14 +130,19 @@ def evaluate(net: GraspFCN, mix: DataMix, batch_size: int,
             total += len(y)
             tp += int(((pred == 1) & (y == 1)).sum()); fn += int(((pred == 0) & (y == 1)).sum())
             tn += int(((pred == 0) & (y == 0)).sum()); fp += int(((pred == 1) & (y == 0)).sum())
+    if world is not None:
+        loss_sum, *counts = world.sums([loss_sum, total, correct, tp, fn, tn, fp])
+        total, correct, tp, fn, tn, fp = (int(c) for c in counts)
     if total == 0:
         return float("nan"), float("nan"), float("nan")
     rates = [r for r in (tp / (tp + fn) if tp + fn else None, tn / (tn + fp) if tn + fp else None) if r is not None]
     return loss_sum / total, correct / total, sum(rates) / len(rates)
 
 
-def train(mix: DataMix, settings: TrainSettings, progress: bool = True, log=None) -> TrainResult:
-    """Train on `mix`'s train split; `log(message)` gets one line per epoch."""
+def train(mix: DataMix, settings: TrainSettings, progress: bool = True, log=None,
+          world: World | None = None) -> TrainResult:
+    """Train on `mix`'s train split; `log(message)` gets one line per epoch. With `world`, as one of
+    its processes (every process calls this with the same arguments)."""
     if settings.threads:
         torch.set_num_threads(settings.threads)
     torch.manual_seed(settings.seed)
@@ -151,7 +165,15 @@ def train(mix: DataMix, settings: TrainSettings, progress: bool = True, log=None
     if settings.class_weight not in ("none", "balanced"):
         raise ValueError(f"class_weight: '{settings.class_weight}'; allowed: none, balanced")
     weight = class_weights(mix.positives("train"), n_train) if settings.class_weight == "balanced" else None
-    steps_per_epoch = max(1, math.ceil(n_train / settings.batch_size))
+    model, part, parts, batch_size = None, None, [], settings.batch_size
+    if world is not None:
+        parts = mix.partition(world.size)
+        part = parts[world.rank]
+        batch_size = math.ceil(settings.batch_size / world.size)
+        model = world.wrap(net)
+        # the same initial weights everywhere (DDP broadcasts rank 0's too); dropout differs per process
+        torch.manual_seed(int(np.random.SeedSequence([settings.seed, world.rank]).generate_state(1)[0]))
+    steps_per_epoch = max(1, math.ceil(n_train / (batch_size * (world.size if world else 1))))
     history: list[EpochStats] = []
     best_loss, best_epoch, best_state, bad_epochs = math.inf, 0, None, 0
     step, seen, busy_s, stopped_early = 0, 0, 0.0, False
@@ -161,12 +183,17 @@ def train(mix: DataMix, settings: TrainSettings, progress: bool = True, log=None
             net.train()
             t0 = time.perf_counter()
             loss_sum, correct, count = 0.0, 0, 0
-            for images, bins, labels in mix.batches("train", epoch=epoch, batch_size=settings.batch_size,
-                                                     input_px=net.input_px, augment=settings.augment):
+            if part is None:
+                stream = mix.batches("train", epoch=epoch, batch_size=batch_size, input_px=net.input_px,
+                                     augment=settings.augment)
+            else:
+                stream = part.train_batches(mix, epoch=epoch, steps=steps_per_epoch, batch_size=batch_size,
+                                            input_px=net.input_px, augment=settings.augment)
+            for images, bins, labels in stream:
                 x = torch.from_numpy(images)
                 b = torch.from_numpy(bins)
                 y = torch.from_numpy(labels)
-                logits = net.logits(x)
+                logits = net.logits(x) if model is None else model(x)
                 loss = masked_loss(logits, b, y, weight)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
@@ -185,7 +212,9 @@ def train(mix: DataMix, settings: TrainSettings, progress: bool = True, log=None
                     break
             train_s = time.perf_counter() - t0
             busy_s += train_s
-            val_loss, val_acc, val_bal = evaluate(net, mix, settings.batch_size, weight)
+            if world is not None:   # the epoch's figures over every process
+                loss_sum, correct, count = world.sums([loss_sum, correct, count])
+            val_loss, val_acc, val_bal = evaluate(net, mix, settings.batch_size, weight, world, part)
             stats = EpochStats(epoch + 1, step, loss_sum / max(count, 1), correct / max(count, 1),
                                val_loss, val_acc, val_bal, time.perf_counter() - t0, opt.param_groups[0]["lr"])
             history.append(stats)
@@ -204,7 +233,13 @@ def train(mix: DataMix, settings: TrainSettings, progress: bool = True, log=None
                 break
     net.load_state_dict(best_state)
     net.eval()
-    return TrainResult(net, history, best_epoch, stopped_early, seen / busy_s if busy_s else 0.0, settings)
+    extra: dict[str, Any] = {}
+    if world is not None:
+        (seen,) = world.sums([seen])   # every process's samples in this process's time: the run's rate
+        extra = {"world_size": world.size, "backend": world.backend, "batch_per_process": batch_size,
+                 "steps_per_epoch": steps_per_epoch, "shards_per_process": [len(p.shards) for p in parts],
+                 "train_attempts_per_process": [p.train_attempts for p in parts]}
+    return TrainResult(net, history, best_epoch, stopped_early, seen / busy_s if busy_s else 0.0, settings, extra)
 
 
 class _Progress:
