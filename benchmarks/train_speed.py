@@ -1,6 +1,6 @@
 """Training throughput (samples/s) and peak memory on a 5K-attempt dataset, shards streamed.
 
-    nice -n 10 .venv/bin/python benchmarks/train_speed.py [--data DIR] [--attempts 5000] [--steps 30]
+    nice -n 10 .venv/bin/python benchmarks/train_speed.py [--data DIR] [--attempts 5000] [--steps 30] [--nproc 1,2]
 
 Without `--data`, a graspcell.dataset/1 directory of `--attempts` synthetic attempts with 160 px crops
 (the collection's crop size at 1280x720) is written first, in a child process so that its memory does
@@ -8,7 +8,9 @@ not count. Then the `fast` network (and the `paper` one for `--paper-steps` step
 default settings (batch 128, augmentation on, the paper's Adam schedule) for `--steps` optimiser
 steps. Reported: samples/s of the training loop (data decoding and augmentation included), the
 index pass's time, and the process's peak resident memory (target < 4 GiB). torch threads = cores.
-Writes benchmarks/results/train_speed.json.
+Then the `fast` network again as `--nproc` processes (DDP over gloo on 127.0.0.1, as `graspcell train
+--nproc N`): the same global batch and steps, the cores shared out (cores / N threads each), samples/s
+of all processes together; 1 is the single-process run above. Writes benchmarks/results/train_speed.json.
 """
 
 from __future__ import annotations
@@ -40,6 +42,41 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux: KiB
 
 
+def bench_rank(data: str, steps: int, seed: int, out: str) -> None:
+    """One process of a --nproc run: the fast network for `steps` steps; rank 0 writes the figures to `out`."""
+    from policies.fcn.data import DataMix
+    from policies.fcn.distributed import join_group, leave_group, threads_per_process
+    from policies.fcn.train import TrainSettings, train
+
+    world = join_group()
+    try:
+        threads = threads_per_process(world.local_size, None)
+        mix = DataMix.open([data], val_split=0.1, seed=seed)
+        settings = TrainSettings(architecture="fast", epochs=1, max_steps=steps, seed=seed, threads=threads)
+        t0 = time.perf_counter()
+        result = train(mix, settings, progress=False, world=world)
+        wall = time.perf_counter() - t0
+        rss = world.gather(peak_rss_mib())
+        if world.main:
+            Path(out).write_text(json.dumps({
+                "processes": world.size, "threads_per_process": threads, "steps": steps, "batch": settings.batch_size,
+                "batch_per_process": result.extra["batch_per_process"], "samples_per_s": round(result.samples_per_s, 1),
+                "wall_s_incl_validation": round(wall, 1), "peak_rss_mib_per_process": [round(r, 1) for r in rss],
+                "load_avg_1min_after": round(os.getloadavg()[0], 2)}))
+        world.barrier()
+    finally:
+        leave_group(world)
+
+
+def run_processes_bench(data: Path, nproc: int, steps: int, seed: int) -> dict:
+    from policies.fcn.launch import run_processes
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "figures.json"
+        run_processes(bench_rank, (str(data), steps, seed, str(out)), nproc)
+        return json.loads(out.read_text())
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", help="an existing dataset (default: write a synthetic one)")
@@ -47,7 +84,9 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=30)
     ap.add_argument("--paper-steps", type=int, default=3, help="0: skip the paper network")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--nproc", default="1,2", help="process counts to compare on the fast network (1: the run above)")
     args = ap.parse_args()
+    counts = [int(n) for n in args.nproc.split(",") if n.strip()]
 
     import torch
 
@@ -78,10 +117,21 @@ def main() -> int:
                           "peak_rss_mib_after": round(peak_rss_mib(), 1)}
             print(f"{arch}: {runs[arch]['samples_per_s']} samples/s over {steps} steps of 128; "
                   f"peak RSS so far {runs[arch]['peak_rss_mib_after']:.0f} MiB", flush=True)
+        processes = {}
+        for n in counts:
+            if n == 1 and "fast" in runs:
+                processes["1"] = {"processes": 1, "threads_per_process": threads, **runs["fast"],
+                                  "load_avg_1min_after": round(os.getloadavg()[0], 2)}
+            elif args.steps > 0:
+                processes[str(n)] = run_processes_bench(data, n, args.steps, args.seed)
+            else:
+                continue
+            print(f"fast, {n} process(es) x {processes[str(n)]['threads_per_process']} threads: "
+                  f"{processes[str(n)]['samples_per_s']} samples/s", flush=True)
     out = {
         "benchmark": "train_speed", "attempts": mix.count("train") + mix.count("val"), "crop_px": mix.crop_px,
         "shards_mib": round(size_mib, 1), "index_pass_s": round(index_s, 2),
-        "peak_rss_mib_before_training": round(rss_start, 1), "runs": runs,
+        "peak_rss_mib_before_training": round(rss_start, 1), "runs": runs, "processes": processes,
         "peak_rss_mib": round(peak_rss_mib(), 1), "under_4_gib": peak_rss_mib() < 4096,
         "torch": torch.__version__, "threads": threads, "cpus": os.cpu_count(), "python": platform.python_version(),
         "load_avg_1min": round(os.getloadavg()[0], 2),

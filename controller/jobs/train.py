@@ -63,11 +63,12 @@ class TrainRequest:
 def train_job(data: list[str], out: str | Path, *, val_split: float = 0.1, epochs: int = 20, seed: int = 0,
               architecture: str = "fast", batch_size: int = 128, lr: float | None = None, patience: int = 4,
               augment: bool = True, alexnet_weights: str = "", threads: int | None = None, class_weight: str = "none",
-              progress: bool = True, nproc: int = 1, echo: Callable[[str], None] = print) -> dict[str, Any]:
+              progress: bool = True, nproc: int = 1, echo: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Train and save; returns the sidecar written. `nproc` > 1: that many processes on this host;
     under torchrun (WORLD_SIZE > 1 in the environment), this process is one rank of torchrun's run."""
     from policies.fcn import checkpoint
 
+    echo = echo or say
     req = TrainRequest(list(data), str(out), val_split, epochs, seed, architecture, batch_size, lr, patience,
                        augment, alexnet_weights, threads, class_weight, progress, nproc)
     _check(req)
@@ -109,6 +110,17 @@ def _check(req: TrainRequest) -> None:
     weights = checkpoint.weights_path(req.out)
     if weights.exists() and weights.is_dir():
         raise BadInput(f"--out {req.out}: is a directory; give a model file path such as models/mine")
+    if req.nproc > 1:   # what info.json and the file names tell, before N processes start only to find it out
+        from policies.dataset import read_info, shard_paths
+        from policies.fcn.data import parse_data_arg
+
+        roots = [parse_data_arg(spec)[0] for spec in req.data]
+        for root in roots:
+            read_info(root)
+        shards = sum(len(shard_paths(r)) for r in roots)
+        if shards < req.nproc:
+            raise DatasetError(f"--nproc {req.nproc}: the data has {shards} shards and each process reads whole "
+                               f"shards of its own; give at most {shards} processes")
 
 
 def train_rank(req: TrainRequest) -> None:
@@ -116,7 +128,7 @@ def train_rank(req: TrainRequest) -> None:
     from controller import logs
 
     logs.configure("auto", "warning")
-    _as_rank(req, print)
+    _as_rank(req, say)
 
 
 def _torchrun_rank(req: TrainRequest, echo: Callable[[str], None]) -> dict[str, Any] | None:
@@ -137,6 +149,10 @@ def _as_rank(req: TrainRequest, echo: Callable[[str], None]) -> dict[str, Any] |
         return _train_and_save(req, world, echo if world.main else _quiet)
     finally:
         leave_group(world)
+
+
+def say(text: str) -> None:
+    print(text, flush=True)   # as it happens, also into a pipe or a log file
 
 
 def _quiet(_: str) -> None:

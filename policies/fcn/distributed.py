@@ -6,7 +6,7 @@
     leave_group(world)
 
 The environment is set by torchrun (several hosts) or by `policies/fcn/launch.py` (`--nproc N` on this
-one). The model lives on the CPU, so the backend is gloo; nccl would need the tensors on the GPU, which
+one, rendezvous through a file). The model lives on the CPU, so the backend is gloo; nccl would need the tensors on the GPU, which
 training does not do.
 """
 
@@ -25,6 +25,10 @@ COLLECTIVE_TIMEOUT_S = 300
 """How long a process waits in one collective (a gradient average, the start, the final barrier) for
 the others: what bounds the wait when a host vanishes without closing its connections. A process that
 dies on a live host closes them, and the others fail at once."""
+
+
+RENDEZVOUS_FILE = "GRASPCELL_RENDEZVOUS_FILE"
+"""Set by the local launcher: the file through which its processes find each other (no TCP store)."""
 
 
 @dataclass(frozen=True)
@@ -77,8 +81,15 @@ def launched() -> bool:
 
 
 def join_group() -> World:
-    """Join the process group described by the environment (env:// rendezvous)."""
-    dist.init_process_group("gloo", timeout=dt.timedelta(seconds=COLLECTIVE_TIMEOUT_S))
+    """Join the process group the environment describes: torchrun's (env://: MASTER_ADDR, MASTER_PORT,
+    RANK, WORLD_SIZE) or the local launcher's (its rendezvous file, RANK, WORLD_SIZE)."""
+    timeout = dt.timedelta(seconds=COLLECTIVE_TIMEOUT_S)
+    path = os.environ.get(RENDEZVOUS_FILE)
+    if path:
+        dist.init_process_group("gloo", init_method=f"file://{path}", rank=int(os.environ["RANK"]),
+                                world_size=int(os.environ["WORLD_SIZE"]), timeout=timeout)
+    else:
+        dist.init_process_group("gloo", timeout=timeout)
     size = dist.get_world_size()
     return World(dist.get_rank(), size, int(os.environ.get("LOCAL_WORLD_SIZE", size)))
 

@@ -2,9 +2,11 @@
 
     run_processes(train_rank, (args,), nproc=2, echo=print)
 
-Each process gets torchrun's environment (MASTER_ADDR=127.0.0.1, a free MASTER_PORT, RANK, WORLD_SIZE,
-LOCAL_RANK, LOCAL_WORLD_SIZE), so the code it runs cannot tell this launcher from torchrun's, and calls
-`entry(*args)`. A process that fails records why (`fail`) before it exits; the first process to exit
+Each process gets torchrun's environment (RANK, WORLD_SIZE, LOCAL_RANK, LOCAL_WORLD_SIZE) and calls
+`entry(*args)`, which joins the group as under torchrun (policies/fcn/distributed.join_group). Only the
+rendezvous differs: a file in a private temporary directory instead of torchrun's TCP store (which
+listens on every interface), and gloo on the loopback interface, so nothing of a one-host run leaves
+127.0.0.1. A process that fails records why (`fail`) before it exits; the first process to exit
 non-zero stops the run: the others get a moment to record their own errors, then are terminated, and
 the cause is raised here as one GraspcellError. The cause is, in this order: an error a process raised
 itself (a damaged shard: the same BadInput class, exit 2), a process that died without a word (a
@@ -28,6 +30,7 @@ from typing import Any, Callable
 
 from adapters.core import errors
 from adapters.core.errors import GraspcellError, RunFailure
+from policies.fcn.distributed import RENDEZVOUS_FILE, lost_peer
 
 GRACE_S = 3.0
 """After the first failure, how long the others have to record their own errors before they are stopped."""
@@ -36,26 +39,33 @@ STOP_S = 5.0
 _RECORDS = "GRASPCELL_RANK_RECORDS"
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+def loopback_interface() -> str | None:
+    """The loopback interface's name (`lo` on Linux), for gloo's GLOO_SOCKET_IFNAME."""
+    try:
+        names = [name for _, name in socket.if_nameindex()]
+    except OSError:  # pragma: no cover
+        return None
+    return next((n for n in names if n in ("lo", "lo0")), None)
 
 
 def run_processes(entry: Callable[..., Any], args: tuple, nproc: int, echo: Callable[[str], None] = print) -> None:
     """Run `entry(*args)` in `nproc` fresh processes; return when all exited 0, raise the cause otherwise."""
+    # fresh interpreters forked from one that has imported torch once (not N times, 5-10 s each here);
+    # it has run no torch work, so forking it is safe, unlike forking this process
     ctx = mp.get_context("forkserver")
     ctx.set_forkserver_preload(["policies.fcn.train", "policies.fcn.distributed", "torch._dynamo"])
-    port = free_port()
     with tempfile.TemporaryDirectory(prefix="graspcell-ranks-") as records:
-        env = {"MASTER_ADDR": "127.0.0.1", "MASTER_PORT": str(port), "WORLD_SIZE": str(nproc),
-               "LOCAL_WORLD_SIZE": str(nproc), _RECORDS: records}
+        env = {"WORLD_SIZE": str(nproc), "LOCAL_WORLD_SIZE": str(nproc), _RECORDS: records,
+               RENDEZVOUS_FILE: str(Path(records) / "rendezvous")}
+        lo = loopback_interface()
+        if lo and "GLOO_SOCKET_IFNAME" not in os.environ:
+            env["GLOO_SOCKET_IFNAME"] = lo
         procs = [ctx.Process(target=_rank_main, args=({**env, "RANK": str(r), "LOCAL_RANK": str(r)}, entry, args),
                              name=f"graspcell-rank-{r}") for r in range(nproc)]
         try:
             for p in procs:
                 p.start()
-            echo(f"{nproc} processes on 127.0.0.1:{port} (gloo), pids {', '.join(str(p.pid) for p in procs)}")
+            echo(f"{nproc} processes on 127.0.0.1 (gloo), pids {', '.join(str(p.pid) for p in procs)}")
             died = _wait_for_first_failure(procs)
         except BaseException:
             _stop(procs)
@@ -147,8 +157,6 @@ def _rank_main(env: dict[str, str], entry: Callable[..., Any], args: tuple) -> N
 def _classify(exc: BaseException) -> tuple[str, str, str, int]:
     """(kind, error class, one-line message, exit code) of a process's failure; kind is `own` (the
     process's own error), `peer` (it lost another process) or `interrupted`."""
-    from policies.fcn.distributed import lost_peer
-
     if isinstance(exc, KeyboardInterrupt):
         return "interrupted", "KeyboardInterrupt", "interrupted", 130
     if isinstance(exc, GraspcellError):
