@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -132,3 +133,29 @@ def test_threads_are_the_cores_shared_out():
     assert threads_per_process(2, None) == max(1, cores() // 2)
     assert threads_per_process(4 * cores(), None) == 1
     assert threads_per_process(2, 3) == 3
+
+
+@pytest.mark.slow
+def test_torchrun_on_two_hosts_gives_what_nproc_gives(bars, tmp_path):
+    # two torchrun agents as two hosts of one node each (static rendezvous on 127.0.0.1): the same
+    # processes, parts and arithmetic as --nproc 2, so the same weights
+    from policies.fcn.launch import loopback_interface
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "GLOO_SOCKET_IFNAME": loopback_interface() or "lo"}
+    hosts = [subprocess.Popen([sys.executable, "-m", "torch.distributed.run", "--nnodes", "2", "--nproc-per-node", "1",
+                               "--node-rank", str(k), "--master-addr", "127.0.0.1", "--master-port", str(port),
+                               "-m", "controller.cli", "train", "--data", str(bars), "--out", str(tmp_path / "tr"), *TRAIN],
+                              cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for k in (0, 1)]
+    for host in hosts:
+        threading.Timer(180, host.kill).start()
+    outs = [host.communicate(timeout=200) for host in hosts]
+    assert [h.returncode for h in hosts] == [0, 0], outs
+    assert "validation accuracy" in outs[0][0] and outs[1][0] == ""   # only rank 0 speaks
+    assert main(["train", "--data", str(bars), "--out", str(tmp_path / "np"), *TRAIN, "--nproc", "2"]) == 0
+    tr, np_ = (json.loads((tmp_path / f"{m}.json").read_text()) for m in ("tr", "np"))
+    assert tr["validation"] == np_["validation"] and tr["training"]["world_size"] == 2
+    assert (tmp_path / "tr.safetensors").read_bytes() == (tmp_path / "np.safetensors").read_bytes()
