@@ -1,6 +1,7 @@
 """Training throughput (samples/s) and peak memory on a 5K-attempt dataset, shards streamed.
 
     nice -n 10 .venv/bin/python benchmarks/train_speed.py [--data DIR] [--attempts 5000] [--steps 30] [--nproc 1,2]
+    nice -n 10 .venv/bin/python benchmarks/train_speed.py --paper-steps 0 --out benchmarks/results/train_speed_nproc.json
 
 Without `--data`, a graspcell.dataset/1 directory of `--attempts` synthetic attempts with 160 px crops
 (the collection's crop size at 1280x720) is written first, in a child process so that its memory does
@@ -10,7 +11,8 @@ steps. Reported: samples/s of the training loop (data decoding and augmentation 
 index pass's time, and the process's peak resident memory (target < 4 GiB). torch threads = cores.
 Then the `fast` network again as `--nproc` processes (DDP over gloo on 127.0.0.1, as `graspcell train
 --nproc N`): the same global batch and steps, the cores shared out (cores / N threads each), samples/s
-of all processes together; 1 is the single-process run above. Writes benchmarks/results/train_speed.json.
+of all processes together; 1 is the single-process run above. Writes benchmarks/results/train_speed.json
+(or `--out`).
 """
 
 from __future__ import annotations
@@ -85,6 +87,7 @@ def main() -> int:
     ap.add_argument("--paper-steps", type=int, default=3, help="0: skip the paper network")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--nproc", default="1,2", help="process counts to compare on the fast network (1: the run above)")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "train_speed.json"))
     args = ap.parse_args()
     counts = [int(n) for n in args.nproc.split(",") if n.strip()]
 
@@ -136,7 +139,7 @@ def main() -> int:
         "torch": torch.__version__, "threads": threads, "cpus": os.cpu_count(), "python": platform.python_version(),
         "load_avg_1min": round(os.getloadavg()[0], 2),
     }
-    path = ROOT / "benchmarks" / "results" / "train_speed.json"
+    path = Path(args.out)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2) + "\n")
     print(json.dumps(out, indent=2))

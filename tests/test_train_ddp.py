@@ -10,6 +10,7 @@ import socket
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import psutil
@@ -72,20 +73,37 @@ def _running(pid: int) -> bool:
         return False
 
 
-def test_a_rank_that_dies_stops_the_run_with_one_line(bars, tmp_path):
-    proc = _start(bars, tmp_path / "m", "--nproc", "2", "--epochs", "400", "--patience", "400")
+def _training_started(proc: subprocess.Popen) -> list[int]:
+    """The ranks' pids, once rank 0 has printed its first epoch."""
     first = proc.stdout.readline()
     assert "2 processes on 127.0.0.1 (gloo)" in first, first + proc.stderr.read()
-    pids = [int(p) for p in first.rsplit("pids", 1)[1].split(",")]
-    for line in proc.stdout:               # rank 0 prints a line per epoch: training is under way
+    for line in proc.stdout:
         if line.startswith("epoch 1:"):
-            break
+            return [int(p) for p in first.rsplit("pids", 1)[1].split(",")]
+    raise AssertionError(proc.stderr.read())
+
+
+def test_a_rank_that_dies_stops_the_run_with_one_line(bars, tmp_path):
+    proc = _start(bars, tmp_path / "m", "--nproc", "2", "--epochs", "400", "--patience", "400")
+    pids = _training_started(proc)
     os.kill(pids[1], signal.SIGKILL)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 1
     assert err.strip() == "graspcell train: rank 1 of 2 died (killed by SIGKILL); the run is stopped, no model written"
     assert not any(_running(pid) for pid in pids)  # rank 0 stopped too: nothing left training
     assert not (tmp_path / "m.safetensors").exists()
+
+
+def test_the_processes_do_not_outlive_a_killed_launcher(bars, tmp_path):
+    proc = _start(bars, tmp_path / "m", "--nproc", "2", "--epochs", "400", "--patience", "400")
+    pids = _training_started(proc)
+    proc.kill()                            # SIGKILL: the launcher cannot stop them itself
+    proc.wait(timeout=10)
+    deadline = time.monotonic() + 15
+    while any(_running(pid) for pid in pids) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(_running(pid) for pid in pids)
+    proc.stdout.close(); proc.stderr.close()
 
 
 def test_a_rank_that_fails_names_its_own_error_not_the_lost_connection(bars, tmp_path):

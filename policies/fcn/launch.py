@@ -23,6 +23,7 @@ import signal
 import socket
 import sys
 import tempfile
+import threading
 import time
 import traceback
 from pathlib import Path
@@ -60,21 +61,28 @@ def run_processes(entry: Callable[..., Any], args: tuple, nproc: int, echo: Call
         lo = loopback_interface()
         if lo and "GLOO_SOCKET_IFNAME" not in os.environ:
             env["GLOO_SOCKET_IFNAME"] = lo
-        procs = [ctx.Process(target=_rank_main, args=({**env, "RANK": str(r), "LOCAL_RANK": str(r)}, entry, args),
-                             name=f"graspcell-rank-{r}") for r in range(nproc)]
+        # the launcher holds the only write end: when it dies, however, each process reads EOF and exits
+        lifeline, held = ctx.Pipe(duplex=False)
+        procs = [ctx.Process(target=_rank_main, name=f"graspcell-rank-{r}",
+                             args=({**env, "RANK": str(r), "LOCAL_RANK": str(r)}, lifeline, entry, args))
+                 for r in range(nproc)]
         try:
-            for p in procs:
-                p.start()
-            echo(f"{nproc} processes on 127.0.0.1 (gloo), pids {', '.join(str(p.pid) for p in procs)}")
-            died = _wait_for_first_failure(procs)
-        except BaseException:
+            try:
+                for p in procs:
+                    p.start()
+                lifeline.close()
+                echo(f"{nproc} processes on 127.0.0.1 (gloo), pids {', '.join(str(p.pid) for p in procs)}")
+                died = _wait_for_first_failure(procs)
+            except BaseException:
+                _stop(procs)
+                raise
+            if died is None:
+                return
+            _wait(procs, GRACE_S)
             _stop(procs)
-            raise
-        if died is None:
-            return
-        _wait(procs, GRACE_S)
-        _stop(procs)
-        raise _cause(procs, died, Path(records))
+            raise _cause(procs, died, Path(records))
+        finally:
+            held.close()   # every process has exited by now
 
 
 def _wait_for_first_failure(procs: list) -> tuple[int, int] | None:
@@ -144,10 +152,10 @@ def _cause(procs: list, died: tuple[int, int], records: Path) -> BaseException:
     return RunFailure(f"rank {d['rank']} of {n}: {d['message']}; the run is stopped, no model written")
 
 
-def _rank_main(env: dict[str, str], entry: Callable[..., Any], args: tuple) -> None:
+def _rank_main(env: dict[str, str], lifeline, entry: Callable[..., Any], args: tuple) -> None:
     """One process: torchrun's environment, then `entry`; any failure recorded, then exit non-zero."""
     os.environ.update(env)
-    _die_with_parent()
+    threading.Thread(target=_exit_with_launcher, args=(lifeline,), name="launcher-lifeline", daemon=True).start()
     try:
         entry(*args)
     except BaseException as exc:  # noqa: BLE001 - every way out is recorded for the launcher
@@ -198,11 +206,11 @@ def _first_line(exc: BaseException) -> str:
     return text if len(text) <= 200 else text[:197] + "..."
 
 
-def _die_with_parent() -> None:
-    """Linux: SIGKILL this process when the launcher dies, so no rank is left training alone."""
+def _exit_with_launcher(lifeline) -> None:
+    """Exit when the launcher is gone (EOF on the pipe only it writes to), so that no process is left
+    training alone: its parent is the fork server, which lives as long as its children do."""
     try:
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGKILL))   # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
+        lifeline.recv()
+    except (EOFError, OSError):
         pass
+    os._exit(1)
