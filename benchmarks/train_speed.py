@@ -11,7 +11,8 @@ steps. Reported: samples/s of the training loop (data decoding and augmentation 
 index pass's time, and the process's peak resident memory (target < 4 GiB). torch threads = cores.
 Then the `fast` network again as `--nproc` processes (DDP over gloo on 127.0.0.1, as `graspcell train
 --nproc N`): the same global batch and steps, the cores shared out (cores / N threads each), samples/s
-of all processes together; 1 is the single-process run above. Writes benchmarks/results/train_speed.json
+of all processes together; 1 is the single-process run above, and `1_thread` the same with one
+thread (the per-core reference). Writes benchmarks/results/train_speed.json
 (or `--out`).
 """
 
@@ -131,6 +132,17 @@ def main() -> int:
                 continue
             print(f"fast, {n} process(es) x {processes[str(n)]['threads_per_process']} threads: "
                   f"{processes[str(n)]['samples_per_s']} samples/s", flush=True)
+        if len(counts) > 1 and threads > 1 and args.steps > 0:
+            # the per-core reference: N processes of 1 thread against 1 process of 1 thread is what DDP
+            # adds; against 1 process of N threads, how the cores are better used
+            settings = TrainSettings(architecture="fast", epochs=1, max_steps=args.steps, seed=args.seed, threads=1)
+            t0 = time.perf_counter()
+            result = train(mix, settings, progress=False)
+            processes["1_thread"] = {"processes": 1, "threads_per_process": 1, "steps": args.steps,
+                                     "batch": settings.batch_size, "samples_per_s": round(result.samples_per_s, 1),
+                                     "wall_s_incl_validation": round(time.perf_counter() - t0, 1),
+                                     "load_avg_1min_after": round(os.getloadavg()[0], 2)}
+            print(f"fast, 1 process x 1 thread: {processes['1_thread']['samples_per_s']} samples/s", flush=True)
     out = {
         "benchmark": "train_speed", "attempts": mix.count("train") + mix.count("val"), "crop_px": mix.crop_px,
         "shards_mib": round(size_mib, 1), "index_pass_s": round(index_s, 2),
