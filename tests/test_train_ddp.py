@@ -62,8 +62,14 @@ def _start(bars: Path, out: Path, *extra: str) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "controller.cli", "train", "--data", str(bars), "--out", str(out), *TRAIN, *extra]
     proc = subprocess.Popen(cmd, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    threading.Timer(120, proc.kill).start()   # a hang fails the test instead of the suite
+    _kill_after(proc, 120)   # a hang fails the test instead of the suite
     return proc
+
+
+def _kill_after(proc: subprocess.Popen, seconds: float) -> None:
+    timer = threading.Timer(seconds, proc.kill)
+    timer.daemon = True   # never keeps the test process alive
+    timer.start()
 
 
 def _running(pid: int) -> bool:
@@ -169,7 +175,7 @@ def test_torchrun_on_two_hosts_gives_what_nproc_gives(bars, tmp_path):
                               cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for k in (0, 1)]
     for host in hosts:
-        threading.Timer(180, host.kill).start()
+        _kill_after(host, 180)
     outs = [host.communicate(timeout=200) for host in hosts]
     assert [h.returncode for h in hosts] == [0, 0], outs
     assert "validation accuracy" in outs[0][0] and outs[1][0] == ""   # only rank 0 speaks
