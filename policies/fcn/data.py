@@ -10,6 +10,10 @@ executed angle's bin and the success label. Which attempts are used (a dataset's
 which are held out for validation are decided by a hash of the attempt id and the seed, so they
 are the same on every epoch, on every machine, and a 50% subset is contained in the 100% set.
 
+Several training processes (`graspcell train --nproc N`, torchrun) each stream their own `Part`: whole
+shards dealt out by `DataMix.partition`, disjoint, the same in every process; the index pass (small
+columns only) still reads every shard, so counts and the split are the same as for one process.
+
 Augmentation respects the angle: the crop is rotated by a multiple of 10 degrees about its centre
 (the grasp point), which moves the executed bin by the same number of bins, and mirrored, which maps
 angle a to pi - a.
