@@ -104,7 +104,6 @@ class ScriptedWorld(World):
         self._held_frame = self._empty_frame.copy()
         self._held_frame[side // 4: 3 * side // 4, side // 4: 3 * side // 4] = 40
         self._rgb = np.full((side, side, 3), 255, np.uint8)
-        self._depth = np.full((side, side), context.camera.height_m, np.float32)
 
     # --- the script
     @property
@@ -147,7 +146,9 @@ class ScriptedWorld(World):
         self._lifted = False
         self._fault_here("observe")
         self._frame += 1
-        return Observation(self._rgb, self._depth, self.camera, (0, 0, self.cfg.frame_px, self.cfg.frame_px), self._frame)
+        # no depth: the scripted frame draws no objects, and a flat depth image would tell a policy
+        # that judges by depth (the learned policies' floor gate) that the bin is empty
+        return Observation(self._rgb, None, self.camera, (0, 0, self.cfg.frame_px, self.cfg.frame_px), self._frame)
 
     def verify_frame(self) -> np.ndarray:
         if self._lifted:  # the baseline frame taken at observe is not the verify step

@@ -286,8 +286,30 @@ def _train(args: argparse.Namespace) -> int:
               architecture=args.arch, batch_size=args.batch_size, lr=args.lr, patience=args.patience,
               augment=not args.no_augment, alexnet_weights=args.alexnet, threads=args.threads,
               class_weight=args.class_weight, nproc=args.nproc,
-              progress=not args.no_progress)
+              progress=not args.no_progress, command=_command_line(args))
     return 0
+
+
+def _command_line(args: argparse.Namespace) -> str:
+    """The train command as the sidecar records it: paths portable (controller.jobs.train.portable_path)."""
+    import shlex
+
+    from controller.jobs.train import portable_path
+
+    words = ["graspcell", "train"]
+    for spec in args.data:
+        path, sep, fraction = spec.rpartition(":") if ":" in spec else (spec, "", "")
+        words += ["--data", portable_path(path) + (sep + fraction if sep else "")]
+    words += ["--out", portable_path(args.out)]
+    defaults = {"val_split": 0.1, "epochs": 20, "seed": 0, "arch": "fast", "batch_size": 128, "lr": None,
+                "patience": 4, "class_weight": "none", "alexnet": "", "threads": None, "nproc": 1}
+    for key, default in defaults.items():
+        value = getattr(args, key, default)
+        if value != default:
+            words += [f"--{key.replace('_', '-')}", portable_path(value) if key == "alexnet" else str(value)]
+    if args.no_augment:
+        words.append("--no-augment")
+    return " ".join(shlex.quote(w) for w in words)
 
 
 if __name__ == "__main__":  # pragma: no cover

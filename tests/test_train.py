@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 import math
 import time
 
@@ -44,6 +45,10 @@ def test_learns_the_visible_angle_to_90_percent_in_under_a_minute(bars, tmp_path
     assert side["datasets"][0]["fraction"] == 1.0 and side["datasets"][0]["name"] == "synthetic-bars"
     assert side["class_balance"]["val"]["attempts"] == side["datasets"][0]["val_pos"] + side["datasets"][0]["val_neg"]
     assert side["code_version"]
+    # no machine's paths: the data directory (outside the current directory here) by its name
+    assert side["datasets"][0]["path"] == bars.name and not Path(side["datasets"][0]["path"]).is_absolute()
+    assert side["command"].startswith(f"graspcell train --data {bars.name} --out m ")
+    assert "--epochs 8 --seed 3 --arch tiny" in side["command"] and str(tmp_path) not in side["command"]
     out = capsys.readouterr().out
     assert "class balance: train" in out and "validation accuracy" in out
 

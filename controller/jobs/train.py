@@ -58,19 +58,33 @@ class TrainRequest:
     class_weight: str = "none"
     progress: bool = True
     nproc: int = 1
+    command: str = ""
+    """The command line that asked for this training, recorded in the sidecar (with portable paths)."""
+
+
+def portable_path(path: str | Path) -> str:
+    """A path as a sidecar records it: relative to the current directory when inside it, else the
+    directory's own name; a model carries no machine's paths (the dataset's name, counts and seeds
+    are recorded beside it)."""
+    p = Path(path).resolve()
+    try:
+        return str(p.relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return p.name
 
 
 def train_job(data: list[str], out: str | Path, *, val_split: float = 0.1, epochs: int = 20, seed: int = 0,
               architecture: str = "fast", batch_size: int = 128, lr: float | None = None, patience: int = 4,
               augment: bool = True, alexnet_weights: str = "", threads: int | None = None, class_weight: str = "none",
-              progress: bool = True, nproc: int = 1, echo: Callable[[str], None] | None = None) -> dict[str, Any]:
+              progress: bool = True, nproc: int = 1, echo: Callable[[str], None] | None = None,
+              command: str = "") -> dict[str, Any]:
     """Train and save; returns the sidecar written. `nproc` > 1: that many processes on this host;
     under torchrun (WORLD_SIZE > 1 in the environment), this process is one rank of torchrun's run."""
     from policies.fcn import checkpoint
 
     echo = echo or say
     req = TrainRequest(list(data), str(out), val_split, epochs, seed, architecture, batch_size, lr, patience,
-                       augment, alexnet_weights, threads, class_weight, progress, nproc)
+                       augment, alexnet_weights, threads, class_weight, progress, nproc, command)
     _check(req)
     if nproc > 1:
         from policies.fcn.launch import run_processes
@@ -210,7 +224,7 @@ def _train_and_save(req: TrainRequest, world, echo: Callable[[str], None]) -> di
     val = result.validation()
     sidecar = checkpoint.make_sidecar(
         result.net, crop_px=mix.crop_px, image_width=mix.image_width,
-        datasets=mix.describe(), seed=req.seed, val_split=req.val_split, class_balance=balance,
+        datasets=[{**d, "path": portable_path(d["path"])} for d in mix.describe()], seed=req.seed, val_split=req.val_split, class_balance=balance,
         validation=val, training={**settings_dict(settings), "best_epoch": result.best_epoch,
                                   "stopped_early": result.stopped_early, "seconds": round(seconds, 2),
                                   "samples_per_s": round(result.samples_per_s, 1),
@@ -219,6 +233,7 @@ def _train_and_save(req: TrainRequest, world, echo: Callable[[str], None]) -> di
                                   "history": history_dicts(result.history)},
         parameters=checkpoint.num_parameters(result.net), code_version=code_version(),
         python=platform.python_version(), created=dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        **({"command": req.command} if req.command else {}),
     )
     path = checkpoint.save_model(result.net, checkpoint.weights_path(req.out), sidecar)
     curves = plot_curves(result.history, path.with_suffix(".curves.png"),
