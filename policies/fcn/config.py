@@ -21,8 +21,10 @@ class LearnedPolicyConfig(PolicyConfig):
     the current directory, then in graspcell's own tree (the shipped models/)."""
     threads: int | None = Field(default=None, ge=1, le=256)
     """torch threads for inference; default: the machine's cores."""
-    max_grasps: int = Field(default=200, ge=1, le=100_000)
-    """How many of the best-scored grasps to hand the runner (failure memory skips among them)."""
+    max_grasps: int = Field(default=5000, ge=1, le=100_000)
+    """How many of the best-scored grasps to hand the runner (failure memory skips among them): with a
+    wide memory, 200 could all lie in remembered places and end a trial `no_grasp` with objects left
+    (measured: 6 of 10 trials); 5,000 costs about 18 ms of t_c."""
     region: Literal["bin", "frame"] = "bin"
     """`fcn`: dense pass over the bin region (widened by half a crop) or over the whole frame;
     `sampling_cnn`: where centres are drawn."""
