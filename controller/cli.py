@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 from typing import Sequence
 
 from adapters.core.errors import GraspcellError
@@ -266,6 +267,7 @@ def _train_parser(sub) -> None:
     t.add_argument("--no-progress", action="store_true", help="no progress bar (one line per epoch only)")
     t.add_argument("--nproc", type=int, default=1, metavar="N", help="N processes on this host, DDP over gloo "
                    "(default: 1; several hosts: torchrun, see docs/learning.md)")
+    t.set_defaults(train_parser=t)   # its defaults decide what the sidecar's command line names
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -291,24 +293,29 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _command_line(args: argparse.Namespace) -> str:
-    """The train command as the sidecar records it: paths portable (controller.jobs.train.portable_path)."""
+    """The train command as the sidecar records it: every option that changes the training and
+    differs from the parser's own default, in the parser's order, paths portable
+    (controller.jobs.train.portable_path)."""
     import shlex
 
     from controller.jobs.train import portable_path
+    from policies.fcn.data import parse_data_arg
 
     words = ["graspcell", "train"]
-    for spec in args.data:
-        path, sep, fraction = spec.rpartition(":") if ":" in spec else (spec, "", "")
-        words += ["--data", portable_path(path) + (sep + fraction if sep else "")]
-    words += ["--out", portable_path(args.out)]
-    defaults = {"val_split": 0.1, "epochs": 20, "seed": 0, "arch": "fast", "batch_size": 128, "lr": None,
-                "patience": 4, "class_weight": "none", "alexnet": "", "threads": None, "nproc": 1}
-    for key, default in defaults.items():
-        value = getattr(args, key, default)
-        if value != default:
-            words += [f"--{key.replace('_', '-')}", portable_path(value) if key == "alexnet" else str(value)]
-    if args.no_augment:
-        words.append("--no-augment")
+    for action in args.train_parser._actions:
+        value = getattr(args, action.dest, None)
+        if not action.option_strings or action.dest in ("help", "no_progress") or value == action.default:
+            continue
+        flag = action.option_strings[0]
+        if action.dest == "data":
+            for spec in value:
+                path, _ = parse_data_arg(spec)
+                fraction = "" if path == Path(spec) else ":" + spec.rpartition(":")[2]
+                words += [flag, portable_path(path) + fraction]
+        elif action.nargs == 0:   # a store_true flag that is set
+            words.append(flag)
+        else:
+            words += [flag, portable_path(value) if action.dest in ("out", "alexnet") else str(value)]
     return " ".join(shlex.quote(w) for w in words)
 
 
