@@ -135,10 +135,9 @@ def clutter_table(doc: dict[str, Any]) -> str:
 # ---------------------------------------------------------------- plots
 
 
-def plot_rates(path: Path, bars: Iterable[tuple[str, str, float, list[float]]], title: str,
-               ylabel: str = "success rate") -> Path | None:
-    """A bar per (label, group, rate, ci95), coloured by group, with the interval as error bars.
-    Returns None (and says so in the log) where matplotlib is not installed."""
+def pyplot(path: Path):
+    """matplotlib.pyplot on the file-only Agg backend, or None (said in the log, naming the plot
+    `path` not drawn) where matplotlib is not installed."""
     try:
         import matplotlib
 
@@ -146,6 +145,16 @@ def plot_rates(path: Path, bars: Iterable[tuple[str, str, float, list[float]]], 
         import matplotlib.pyplot as plt
     except ImportError:
         log.warning("no plot: matplotlib is not installed", path=str(path))
+        return None
+    return plt
+
+
+def plot_rates(path: Path, bars: Iterable[tuple[str, str, float, list[float]]], title: str,
+               ylabel: str = "success rate") -> Path | None:
+    """A bar per (label, group, rate, ci95), coloured by group, with the interval as error bars.
+    Returns None (and says so in the log) where matplotlib is not installed."""
+    plt = pyplot(path)
+    if plt is None:
         return None
     bars = list(bars)
     groups = list(dict.fromkeys(g for _, g, _, _ in bars))

@@ -11,15 +11,10 @@ import json
 from pathlib import Path
 from typing import Any
 
-import structlog
-
 from controller.jobs import reproduce_plan as plan
-from controller.jobs.eval_report import plot_rates
+from controller.jobs.eval_report import plot_rates, pyplot
 from controller.metrics import wilson
 from controller.results import code_version, format_pct
-
-log = structlog.get_logger("graspcell.reproduce")
-
 
 def write_report(scale: plan.Scale, out: Path, done: dict[str, Any]) -> Path:
     results = {"schema": "graspcell.reproduce.results/1", "scale": scale.name, "code_version": code_version(),
@@ -180,13 +175,8 @@ def _size_curve(path: Path, done: dict[str, Any], scale: plan.Scale) -> Path | N
             points.append((n, t["success_rate"], t["success_rate_ci95"]))
     if not points:
         return None
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg", force=True)
-        import matplotlib.pyplot as plt
-    except ImportError:
-        log.warning("no plot: matplotlib is not installed", path=str(path))
+    plt = pyplot(path)
+    if plt is None:
         return None
     fig, ax = plt.subplots(figsize=(5, 3.5), layout="constrained")
     xs = [p[0] for p in points]
