@@ -24,7 +24,7 @@ import torch.nn.functional as F
 from adapters.core.config import CellContext
 from adapters.core.values import Observation
 from policies.angles import N_BINS
-from policies.base import Grasp
+from policies.base import Grasp, above_floor
 from policies.fcn.config import SamplingPolicyConfig
 from policies.fcn.policy import FcnPolicy, padded_region, ranked
 
@@ -107,5 +107,10 @@ class SamplingPolicy(FcnPolicy):
         u0, v0, u1, v1 = observation.search_region
         us = self._rng.uniform(u0, u1 - 1, size=n)
         vs = self._rng.uniform(v0, v1 - 1, size=n)
-        probs = self.score(self.crops(observation, us, vs))      # (N, 18)
-        return ranked(probs.T, us, vs, observation, self.cfg.max_grasps, self.cfg.inside_bin, self.cfg.min_height_m)
+        if self.cfg.min_height_m:
+            # centres on bare floor are dropped before their crops are scored, not after (ranked would
+            # drop them anyway; each costs a forward pass)
+            standing = above_floor(observation, us, vs, self.cfg.min_height_m)
+            us, vs = us[standing], vs[standing]
+        probs = self.score(self.crops(observation, us, vs)) if len(us) else np.empty((0, N_BINS))   # (N, 18)
+        return ranked(probs.T, us, vs, observation, self.cfg.max_grasps, self.cfg.inside_bin)
