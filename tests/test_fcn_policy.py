@@ -136,3 +136,31 @@ def test_grasps_whose_open_fingers_would_land_on_the_walls_are_dropped(model, fr
     everything = make(kind, model, max_grasps=100_000, inside_bin=False, **extra).rank(spanned)
     assert len(everything) > len(kept)
     assert not all(fingers_in_bin(g, spanned) for g in everything)
+
+
+def _floor_scene(depth: bool = True) -> Observation:
+    """A 64 x 64 frame: bin floor 1.0 m away, one 20 x 20 px box standing 5 cm on it at (40..60, 10..30)."""
+    d = np.full((64, 64), 1.0, np.float32)
+    d[10:30, 40:60] = 0.95
+    cam = CameraModel(Intrinsics(64, 64, 60.0, 60.0, 31.5, 31.5))
+    return Observation(np.zeros((64, 64, 3), np.uint8), d if depth else None, cam, (0, 0, 64, 64))
+
+
+def test_above_floor_tells_an_object_from_bare_floor_and_judges_nothing_without_depth():
+    from policies.base import above_floor
+
+    u, v = np.array([50.0, 10.0, 50.0]), np.array([20.0, 50.0, 50.0])
+    assert above_floor(_floor_scene(), u, v, 0.01).tolist() == [True, False, False]
+    assert above_floor(_floor_scene(), u, v, 0.06).tolist() == [False, False, False]   # 5 cm is under 6
+    assert above_floor(_floor_scene(depth=False), u, v, 0.01).tolist() == [True, True, True]
+
+
+def test_ranked_drops_grasps_centred_on_bare_floor_only_when_asked():
+    from policies.fcn.policy import ranked
+
+    u, v = np.array([50.0, 10.0]), np.array([20.0, 50.0])
+    scores = np.tile(np.array([0.2, 0.9]), (angles.N_BINS, 1))      # the floor centre scores higher
+    on = ranked(scores, u, v, _floor_scene(), limit=100, min_height_m=0.01)
+    assert {(g.u, g.v) for g in on} == {(50.0, 20.0)} and len(on) == angles.N_BINS
+    off = ranked(scores, u, v, _floor_scene(), limit=100)
+    assert (off[0].u, off[0].v) == (10.0, 50.0) and len(off) == 2 * angles.N_BINS
