@@ -147,6 +147,28 @@ def test_hot_swap_keeps_the_world_and_place_removes_the_object():
         assert len(world.tool.bodies) == 2   # rg6 was built once and reused
 
 
+def test_place_takes_what_the_lift_carried_even_where_it_hangs_over_the_pick_bin(cells, monkeypatch):
+    """Home is beside the pick bin; a box held 7.5 cm from its centre hangs over the bin's footprint
+    there. Its contacts are those of the last physics step before the carry (in clutter: still
+    touching a neighbour or the floor as it pivoted out), so `held` may not see it: place must take
+    what the lift carried anyway, or the box hangs at home, counted as an object still to pick."""
+    cfg, world, gripper = cells("omni4", exact=True)
+    spec = next(s for s in world.specs if s.name == "cracker_box")
+    world.place_object(spec, (0.0, 0.268), yaw=1.5708)
+    obs = world.capture()
+    u, v, _ = world.camera.table_to_pixel(0.0, 0.193, 0.0)
+    top = cfg.camera.height_m - obs.depth_at(u, v, cfg.camera.height_m)
+    world.approach(ToolTarget(0.0, 0.193, top, 0.0))
+    gripper.grip(gripper.profile.default_force_n)
+    world.lift()
+    assert world.truth()["held"] == ["cracker_box"]
+    (body,) = world.scene.objects
+    assert world.scene.in_bin(body)          # at home, over the bin's footprint
+    monkeypatch.setattr(world.tool, "held", lambda: [])   # the contacts as the pivot left them
+    world.place("bin")
+    assert world.object_names() == [] and world.objects_left() == 0
+
+
 def test_a_fixed_pick_height_sends_the_fingertips_there(cells):
     cfg, world, gripper = cells("rg6", exact=True)
     world.approach(ToolTarget(0.0, 0.0, 0.03, 0.0, at_height=True))

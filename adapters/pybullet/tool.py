@@ -297,8 +297,13 @@ class Tool:
         scene = self.scene
         scene.thaw()
         w = self.wcfg
-        # what the lift carried home, whether or not its contacts are up to date after the carry
-        held = sorted(set(self.held()) | {b for b in self.carried if b in scene.objects and not scene.in_bin(b)})
+        # what the lift carried home: nothing has stepped since the carry put it there, so it is all
+        # still with the tool, even where it hangs over the bin's footprint (home is beside the bin,
+        # and a box held by its end reaches over the wall: at home height it read as `in_bin`, was
+        # left hanging and counted as an object still to pick). The contacts are refreshed after
+        # the carry's teleport for what else `held` finds.
+        p.performCollisionDetection(physicsClientId=self.client)
+        held = sorted(set(self.held()) | {b for b in self.carried if b in scene.objects})
         home = self.home_tip()
         if mode == "bin":
             dest = scene.drop_in_place_bin(held)
