@@ -10,7 +10,8 @@ def add_parser(sub) -> None:
 
     r = sub.add_parser("reproduce", help="the paper's programme end to end: collect, train, test, report")
     r.add_argument("--scale", choices=list(SCALES), default="quick",
-                   help="quick: small counts, under 30 min on 2 cores (default); paper: the paper's counts")
+                   help="quick: small counts, under 30 min on 2 cores (default); medium: 40%% of the paper's "
+                        "datasets, about 2 h on 2 cores; paper: the paper's counts")
     r.add_argument("--out", default="runs/reproduce", metavar="DIR",
                    help="datasets, models, results and report.md (default: runs/reproduce)")
     r.add_argument("--resume", action="store_true", help="continue the run in --out where it stopped")

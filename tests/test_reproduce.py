@@ -106,12 +106,13 @@ def test_resume_with_another_scale_is_refused(tmp_path, capsys):
     assert "resume it with that scale" in err and len(err.splitlines()) == 1
 
 
-def test_quick_scale_keeps_the_papers_ratios():
-    quick, paper = plan.SCALES["quick"], plan.SCALES["paper"]
-    assert set(quick.attempts) == set(paper.attempts) == set(plan.DATASETS)
-    # every Table II mix is the same size at either scale, as the paper's are (5K each)
-    for s in (quick, paper):
+def test_smaller_scales_keep_the_papers_ratios():
+    quick, medium, paper = plan.SCALES["quick"], plan.SCALES["medium"], plan.SCALES["paper"]
+    assert set(quick.attempts) == set(medium.attempts) == set(paper.attempts) == set(plan.DATASETS)
+    # every Table II mix is the same size at each scale, as the paper's are (5K each)
+    for s in (quick, medium, paper):
         sizes = {round(sum(s.attempts[d] * f for d, f in mix)) for mix in plan.MODELS.values()}
         assert len(sizes) == 1, (s.name, sizes)
     assert max(paper.sizes) >= 2 * 5000 and len(quick.single_seeds) >= 2 and len(quick.clutter_seeds) >= 2
-    assert quick.note.startswith("--scale quick")
+    assert quick.note.startswith("--scale quick") and medium.note.startswith("--scale medium")
+    assert medium.per_object * len(medium.single_seeds) == 10   # the paper's 10 attempts per object

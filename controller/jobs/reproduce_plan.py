@@ -138,6 +138,15 @@ SCALES = {
     "paper": Scale("paper", dict(PAPER_ATTEMPTS), per_object=10, single_seeds=(0, 1),
                    sizes=(1000, 2000, 3000, 4000, 5000, 7500, 10000),
                    clutter_trials=5, clutter_attempts=20, clutter_seeds=(3, 1009), epochs=20),
+    # the largest that finishes on this 2-core machine in about 2 hours (paper: about 5): 40% of the
+    # paper's datasets, its 10 attempts per object (5 per seed), 3 clutter trials per seed
+    "medium": Scale("medium", {RIGID_RIGID: 200, RIGID_SOFT: 2000, SOFT_RIGID_4: 2000, GUIDED_4: 1000, GUIDED_2: 1000},
+                    per_object=5, single_seeds=(0, 1), sizes=(500, 1000, 2000, 3000, 4000),
+                    clutter_trials=3, clutter_attempts=20, clutter_seeds=(3, 1009), epochs=20,
+                    note="--scale medium: datasets of 200-2,000 attempts (40% of the paper's 500-5,000), "
+                         "5 attempts per object and seed (10 per object, the paper's count), 3 clutter trials "
+                         "per seed instead of 5, the data-size study up to 4,000 attempts (the paper's largest "
+                         "mix is 5,000)."),
     "quick": Scale("quick", {RIGID_RIGID: 100, RIGID_SOFT: 400, SOFT_RIGID_4: 400, GUIDED_4: 200, GUIDED_2: 200},
                    per_object=1, single_seeds=(0, 1), sizes=(100, 200, 400, 800),
                    clutter_trials=1, clutter_attempts=20, clutter_seeds=(3, 1009), epochs=4,
