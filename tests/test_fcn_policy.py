@@ -164,3 +164,24 @@ def test_ranked_drops_grasps_centred_on_bare_floor_only_when_asked():
     assert {(g.u, g.v) for g in on} == {(50.0, 20.0)} and len(on) == angles.N_BINS
     off = ranked(scores, u, v, _floor_scene(), limit=100)
     assert (off[0].u, off[0].v) == (10.0, 50.0) and len(off) == 2 * angles.N_BINS
+
+
+@pytest.mark.parametrize("kind", ["fcn", "sampling_cnn"])
+def test_min_score_offers_only_grasps_scored_at_least_it_and_nothing_when_none_is(model, frame, kind):
+    extra = {"samples": 500, "seed": 0} if kind == "sampling_cnn" else {}
+    everything = make(kind, model, max_grasps=100_000, **extra).rank(frame)
+    scores = sorted(g.score for g in everything)
+    middle = scores[len(scores) // 2]
+    kept = make(kind, model, max_grasps=100_000, min_score=middle, **extra).rank(frame)
+    assert kept and all(g.score >= middle for g in kept)
+    assert len(kept) == sum(s >= middle for s in scores)
+    assert make(kind, model, min_score=min(1.0, scores[-1] + 1e-6), **extra).rank(frame) == []
+
+
+def test_ranked_keeps_a_grasp_scored_exactly_min_score():
+    from policies.fcn.policy import ranked
+
+    u, v = np.array([50.0, 10.0]), np.array([20.0, 50.0])
+    scores = np.tile(np.array([0.5, 0.4]), (angles.N_BINS, 1))
+    kept = ranked(scores, u, v, _floor_scene(depth=False), limit=100, min_score=0.5)
+    assert {(g.u, g.v) for g in kept} == {(50.0, 20.0)} and len(kept) == angles.N_BINS

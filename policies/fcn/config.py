@@ -36,6 +36,11 @@ class LearnedPolicyConfig(PolicyConfig):
     floor being the farthest thing in the bin): a grasp there closes on nothing. Measured: 48 of the 59
     empty grasps of a model trained on guided data alone were centred on the floor (docs/results.md).
     None or 0: off (no depth image: off too)."""
+    min_score: float | None = Field(default=None, ge=0, le=1)
+    """Offer only grasps the model gives at least this success probability: below it the cell ends
+    the trial `no_grasp` instead of spending attempts it expects to fail (an object no top-down grasp
+    can hold, such as a cracker box lying flat: wider than the soft fingers open). None: off (the
+    paper's protocol attempts its best grasp whatever its score)."""
 
 
 class FcnPolicyConfig(LearnedPolicyConfig):

@@ -102,14 +102,16 @@ class FcnPolicy(Policy):
         probs, us, vs = self.success_map(observation)
         self.last_quality = QualityMap(probs, us, vs)
         return ranked(probs.reshape(N_BINS, -1), *np.meshgrid(us, vs), observation, self.cfg.max_grasps,
-                      self.cfg.inside_bin, self.cfg.min_height_m)
+                      self.cfg.inside_bin, self.cfg.min_height_m, self.cfg.min_score)
 
 
 def ranked(scores: np.ndarray, u: np.ndarray, v: np.ndarray, obs: Observation, limit: int,
-           inside_bin: bool = False, min_height_m: float | None = None) -> list[Grasp]:
+           inside_bin: bool = False, min_height_m: float | None = None,
+           min_score: float | None = None) -> list[Grasp]:
     """The `limit` best grasps from (18, P) scores at P centres, those outside the bin dropped; with
     `inside_bin`, also those whose open fingers would land outside it (policies.base.fingers_in_bin);
-    with `min_height_m`, also those centred on bare floor (policies.base.above_floor)."""
+    with `min_height_m`, also those centred on bare floor (policies.base.above_floor); with
+    `min_score`, also those scored below it."""
     u0, v0, u1, v1 = obs.search_region
     # a crop centred between pixels sits half a pixel off the grid: allow it, then clip to the bin
     inside = (u > u0 - 1) & (u < u1) & (v > v0 - 1) & (v < v1)
@@ -120,6 +122,8 @@ def ranked(scores: np.ndarray, u: np.ndarray, v: np.ndarray, obs: Observation, l
     if inside_bin and obs.open_span_px is not None and obs.bin_region is not None:
         ang = bins_to_angles(np.arange(N_BINS))[:, None]
         keep = keep & open_fingers_inside(u, v, ang, obs.open_span_px, obs.bin_region)
+    if min_score:
+        keep = keep & (scores >= min_score)
     scores = np.where(keep, scores, -np.inf)
     flat = scores.ravel()
     limit = min(limit, int(keep.sum()))
