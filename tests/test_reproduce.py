@@ -82,7 +82,7 @@ def test_miniature_programme_killed_resumed_and_reported(tmp_path, monkeypatch):
     assert steps["clutter-truth-ceiling"]["result"]["skipped"].startswith("world.type 'scripted'")
     assert steps["clutter-precise-power-fcn"]["result"]["totals"]["attempts"] == 6
     text = report.read_text()
-    for heading in ("Table I", "Tests 1-7", "Data size", "Table III"):
+    for heading in ("Table I", "Tests 1-7", "Data size", "Table III", "The six claims"):
         assert heading in text
     assert "| test5 | fcn | omni4 | test5 |" in text and "97.5%" in text   # the paper's figure beside ours
     for png in ("fig_a_per_object_test3.png", "tests_1_4.png", "tests_4_7.png", "data_size.png", "clutter.png"):

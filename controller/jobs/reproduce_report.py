@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from controller.jobs import reproduce_plan as plan
+from controller.jobs.reproduce_claims import claims_section
 from controller.jobs.eval_report import plot_rates, pyplot
 from controller.metrics import wilson
 from controller.results import code_version, format_pct
@@ -28,6 +29,7 @@ def write_report(scale: plan.Scale, out: Path, done: dict[str, Any]) -> Path:
     lines += [f"Code {results['code_version']}, written {results['written']}. Every figure: the simulator's "
               "rate with its 95% Wilson interval; the paper's beside it. Steps not run yet show `-`.", ""]
     lines += _table_i(done, scale) + _models(done) + _single(done) + _data_size(done, scale) + _clutter(done)
+    lines += claims_section(done, scale)
     lines += ["## Plots", ""] + [f"![{p.stem}]({p.name})" for p in plots] + [""]
     lines += ["## Files", "",
               "`data/` the datasets (each with its info.json manifest), `models/` every model with its sidecar, "

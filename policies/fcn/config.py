@@ -40,7 +40,7 @@ class LearnedPolicyConfig(PolicyConfig):
     """Offer only grasps the model gives at least this success probability: below it the cell ends
     the trial `no_grasp` instead of spending attempts it expects to fail (an object no top-down grasp
     can hold, such as a cracker box lying flat: wider than the soft fingers open). None: off (the
-    paper's protocol attempts its best grasp whatever its score)."""
+    paper's protocol attempts its best grasp whatever its score). 0: off too."""
 
 
 class FcnPolicyConfig(LearnedPolicyConfig):
