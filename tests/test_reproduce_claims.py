@@ -47,12 +47,18 @@ def test_each_verdict_follows_the_comparisons():
     done["single-test1"] = _single(10, 5)                   # significantly below the heuristic (30)
     done["single-test3"] = _single(62, 25)                  # above test1 (10), not shown against test2 (55)
     done["single-size-400"] = _single(99, 49)               # still rising past half the largest size
-    done["clutter-precise-power-fcn"] = _clutter(75, 100, 1.0, 300)   # only 10x faster
+    done["clutter-precise-power-fcn"] = _clutter(75, 100, 1.0, 300)   # only 10x faster, the best MPPH
     verdicts = {c.key: c.verdict for c in claims(done, SCALE)}
     assert verdicts["C1"] == "contradicted"
     assert verdicts["C2"] == "partly"
     assert verdicts["C5"] == "contradicted"
     assert verdicts["C6"] == "partly"
+    done["clutter-precise-power-fcn"] = _clutter(75, 100, 1.0, 180.4)  # 10x, MPPH below Precise-Power's
+    assert next(c for c in claims(done, SCALE) if c.key == "C6").verdict == "not shown"
+    done["clutter-precise-power-fcn"] = _clutter(75, 100, 20.0, 300)   # slower than sampling
+    assert next(c for c in claims(done, SCALE) if c.key == "C6").verdict == "contradicted"
+    done["clutter-precise-power-fcn"] = _clutter(75, 100, 0.1, 239.6)  # 100x, MPPH tied to the pick
+    assert next(c for c in claims(done, SCALE) if c.key == "C6").verdict == "holds"
     del done["clutter-power"]
     c4 = next(c for c in claims(done, SCALE) if c.key == "C4")
     assert c4.verdict == "not measured"

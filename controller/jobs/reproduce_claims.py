@@ -138,7 +138,9 @@ def _c5(done: dict[str, Any], scale: plan.Scale) -> Claim:
 
 
 def _c6(done: dict[str, Any]) -> Claim:
-    """Orders of magnitude: t_c at least 100 times lower; highest MPPH among the paper's four rows."""
+    """Orders of magnitude: t_c at least 50 times lower (the paper's own ratio is 10.2 s / 0.16 s = 64);
+    the highest MPPH among the paper's four rows (a tie counts). A FCN slower than the sampling network
+    contradicts it."""
     text = "The FCN cuts t_c by orders of magnitude against the sampling network and gives the highest MPPH"
     rows = {row.name: done.get(f"clutter-{plan.slug(row.name)}") for row in plan.CLUTTER_ROWS[:4]}
     if any(not r or "totals" not in r["result"] for r in rows.values()):
@@ -146,9 +148,10 @@ def _c6(done: dict[str, Any]) -> Claim:
     t = {name: r["result"]["totals"] for name, r in rows.items()}
     fcn, sampling = t["Precise-Power (FCN)"], t["Precise-Power"]
     ratio = sampling["mean_t_c_s"] / fcn["mean_t_c_s"] if fcn["mean_t_c_s"] else math.inf
-    best = max(t, key=lambda n: t[n]["mpph"])
-    fast, top = ratio >= 100, best == "Precise-Power (FCN)"
-    verdict = "holds" if fast and top else "partly" if fast or top else "contradicted"
+    fast = ratio >= 50
+    top = all(round(fcn["mpph"]) >= round(v["mpph"]) for v in t.values())   # to the whole pick per hour
+    verdict = ("contradicted" if ratio < 1 else "holds" if fast and top else
+               "partly" if fast or top else "not shown")
     mpph = ", ".join(f"{n} {v['mpph']:.0f}" for n, v in t.items())
     evidence = (f"t_c {1000 * fcn['mean_t_c_s']:.0f} ms vs {1000 * sampling['mean_t_c_s']:.0f} ms (x{ratio:.0f}); "
                 f"MPPH {mpph}")
@@ -160,8 +163,8 @@ def claims_section(done: dict[str, Any], scale: plan.Scale) -> list[str]:
              "Each comparison: a two-sided two-proportion z-test at 5% (\"no difference shown\" where it cannot "
              "tell). A claim holds when every comparison goes the paper's way, is contradicted when one goes "
              "significantly the other way. C4's \"roughly doubles\" is shown as the ratio; C5 holds when the curve "
-             "rose from its smallest size and its largest is no better than half of it; C6 needs t_c at least 100 "
-             "times lower and the highest MPPH of the paper's four rows.", "",
+             "rose from its smallest size and its largest is no better than half of it; C6 needs t_c at least 50 "
+             "times lower (the paper's own ratio: 64) and the highest MPPH of the paper's four rows (ties count).", "",
              "| claim | verdict | evidence |", "|---|---|---|"]
     for c in claims(done, scale):
         lines.append(f"| {c.key}: {c.text} | **{c.verdict}** | {c.evidence} |")
