@@ -8,6 +8,7 @@ real datasets on disk, real training, real evaluation through the cycle, the rea
 from __future__ import annotations
 
 import json
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -88,6 +89,9 @@ def test_miniature_programme_killed_resumed_and_reported(tmp_path, monkeypatch):
     for png in ("fig_a_per_object_test3.png", "tests_1_4.png", "tests_4_7.png", "data_size.png", "clutter.png"):
         assert (tmp_path / png).stat().st_size > 1000
     assert (tmp_path / "configs" / "single-test1.toml").is_file()
+    for step in ("single-test1", "clutter-precise-power-fcn", f"collect-{plan.GUIDED_4}"):   # the paper's protocol
+        policy = tomllib.loads((tmp_path / "configs" / f"{step}.toml").read_text())["policy"]
+        assert not policy.get("min_score"), (step, policy)
     assert json.loads((tmp_path / "results.json").read_text())["protocol"]["sizes"] == [8, 24]
     assert any("ETA" in line for line in lines)
 

@@ -74,8 +74,10 @@ class Programme:
     def policy_sets(self, policy: str, model: str | None, sets: tuple[str, ...] = ()) -> list[str]:
         out = [f"policy.type={policy}"]
         if model:
-            # one torch thread: the physics of the same process needs the other core (OpenMP threads spin)
-            out += [f"policy.model={self.model_path(model)}.safetensors", "policy.threads=1"]
+            # one torch thread: the physics of the same process needs the other core (OpenMP threads spin);
+            # min_score off: the paper's protocol attempts the best grasp whatever its score (the shipped
+            # config's even-odds bar would end a weak model's tests, and guided collection, unattempted)
+            out += [f"policy.model={self.model_path(model)}.safetensors", "policy.threads=1", "policy.min_score=0"]
         return out + [f"policy.{s}" for s in sets]
 
     # ------------------------------------------------------------------ the plan
