@@ -49,8 +49,16 @@ def _block(done: dict[str, Any], step: str, level: str | None = None) -> dict[st
     return b if b and b.get("attempts") else None
 
 
+def _share(b: dict[str, Any]) -> float:
+    return b["successes"] / b["attempts"]
+
+
+def _percent(b: dict[str, Any]) -> float:
+    return 100 * b["successes"] / b["attempts"]
+
+
 def _rate(b: dict[str, Any]) -> str:
-    return f"{100 * b['successes'] / b['attempts']:.1f}% ({b['successes']}/{b['attempts']})"
+    return f"{_percent(b):.1f}% ({b['successes']}/{b['attempts']})"
 
 
 def _versus(done: dict[str, Any], a: str, b: str, level: str | None = None) -> tuple[str, str] | None:
@@ -63,22 +71,22 @@ def _versus(done: dict[str, Any], a: str, b: str, level: str | None = None) -> t
     return result, f"{a.removeprefix('single-')} {_rate(x)} vs {b.removeprefix('single-')} {_rate(y)}{where}: {result}"
 
 
-def _verdict(results: list[str], want: str = "higher") -> str:
-    against = "lower" if want == "higher" else "higher"
-    if any(r == against for r in results):
+def _verdict(results: list[str]) -> str:
+    """Each result the paper's way is "higher" (every comparison is written paper-side first)."""
+    if "lower" in results:
         return "contradicted"
-    wins = sum(r == want for r in results)
+    wins = results.count("higher")
     return "holds" if wins == len(results) else "partly" if wins else "not shown"
 
 
 def _from(key: str, text: str, pairs: list[tuple[str, str] | None]) -> Claim:
-    if not pairs or any(p is None for p in pairs):
+    if any(p is None for p in pairs):
         return Claim(key, text, "not measured", "its steps have not run")
     return Claim(key, text, _verdict([p[0] for p in pairs]), "; ".join(p[1] for p in pairs))
 
 
 def claims(done: dict[str, Any], scale: plan.Scale) -> list[Claim]:
-    out = [
+    return [
         _from("C1", "A policy trained on Rigid-Soft data transfers to YCB objects with soft fingers and beats "
               "the heuristic", [_versus(done, "single-test1", "single-heuristic-omni4")]),
         _from("C2", "Mixing Rigid-Soft and Soft-Rigid data beats either alone at the same size",
@@ -90,7 +98,6 @@ def claims(done: dict[str, Any], scale: plan.Scale) -> list[Claim]:
         _c5(done, scale),
         _c6(done),
     ]
-    return out
 
 
 def _c4(done: dict[str, Any]) -> Claim:
@@ -101,8 +108,7 @@ def _c4(done: dict[str, Any]) -> Claim:
         return Claim("C4", text, "not measured", "its steps have not run")
     ratios = []
     for four, two in (("test4", "test6"), ("test5", "test7")):
-        a, b = _block(done, f"single-{four}"), _block(done, f"single-{two}")
-        ra, rb = a["successes"] / a["attempts"], b["successes"] / b["attempts"]
+        ra, rb = (_share(_block(done, f"single-{t}")) for t in (four, two))
         ratios.append(f"{four}/{two} x{ra / rb:.2f}" if rb else f"{four}/{two}: {two} scored 0")
     best = clutter["Precise-Power"]
     pp = [compare(best["successes"], best["attempts"], clutter[n]["successes"], clutter[n]["attempts"])
@@ -126,7 +132,7 @@ def _c5(done: dict[str, Any], scale: plan.Scale) -> Claim:
     first, mid, last = blocks[sizes[0]], blocks[half], blocks[top]
     rose = compare(mid["successes"], mid["attempts"], first["successes"], first["attempts"])
     beyond = compare(last["successes"], last["attempts"], mid["successes"], mid["attempts"])
-    curve = ", ".join(f"{n}: {100 * b['successes'] / b['attempts']:.1f}%" for n, b in blocks.items())
+    curve = ", ".join(f"{n}: {_percent(b):.1f}%" for n, b in blocks.items())
     evidence = f"{curve}; {half} vs {sizes[0]}: {rose}; {top} vs {half}: {beyond}"
     if beyond == "higher":
         verdict = "contradicted"
