@@ -34,6 +34,7 @@ from controller.listeners.base import CycleListener, CycleView, MachineBridge
 from controller.listeners.scoreboard import Scoreboard
 from controller.machine import PickCycle
 from controller.records import ChosenGrasp, attempt_record
+from controller.signals import held
 from controller.verify import Verifier
 from policies.base import tool_target
 
@@ -125,7 +126,8 @@ class Runner:
             self.trials_ended_on_faults += 1
             self.last_fault_ending = (trial, self.machine.fault_reason or "fault")
         summary = self.scoreboard.summary(self.view, done=True, reason=self.machine.end_reason)
-        self._emit("on_summary", self.view, summary)
+        with held():   # every listener gets the trial's summary, or none does
+            self._emit("on_summary", self.view, summary)
         structlog.contextvars.unbind_contextvars("attempt")
         return self.machine.end_reason
 
@@ -331,8 +333,11 @@ class Runner:
         if finished is not None:
             record = attempt_record(finished, trial=view.trial, gripper=view.gripper, policy=view.policy,
                                     scene_seed=view.scene_seed, objects=view.cfg.task.objects)
-            self._emit("on_attempt", view, record)
-            self._emit("on_summary", view, self.scoreboard.summary(view, done=False, reason=None))
+            # a second signal waits for the attempt to reach every listener: the scoreboard's tallies and
+            # the journal's lines stay the same attempts (results.json holds both)
+            with held():
+                self._emit("on_attempt", view, record)
+                self._emit("on_summary", view, self.scoreboard.summary(view, done=False, reason=None))
 
     def _emit(self, hook: str, *args: Any) -> None:
         for listener in self.listeners:

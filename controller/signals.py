@@ -11,20 +11,48 @@
 The stop itself is the job's: a runner finishes the attempt in flight and ends at its next safe point.
 A second signal raises KeyboardInterrupt (exit 130), unless the job has called `guard.defer()`: then
 it is only counted (`guard.interrupted`), and the job stops once it has written what it must.
-Off the main thread nothing is installed (None).
+Inside `with held():` (the runner hands each finished attempt to its listeners in one) a second
+signal waits for the block's end, so that the scoreboard and the journal never disagree by the
+attempt that was being handed round. Off the main thread nothing is installed (None).
 """
 
 from __future__ import annotations
 
 import signal
 import threading
-from typing import Callable
+from contextlib import contextmanager
+from typing import Callable, Iterator
 
 import structlog
 
 log = structlog.get_logger("graspcell.signals")
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class _Hold:
+    """Module state, not per guard: handlers run on the main thread only, and the runner that holds
+    does not know which guard (the CLI's, the job's, none) is installed."""
+    depth = 0
+    pending = False
+
+
+@contextmanager
+def held() -> Iterator[None]:
+    """A block a second signal does not cut in two: its KeyboardInterrupt is raised as the block ends
+    (if the block itself raised, that exception goes on, and the job reads `guard.interrupted`)."""
+    _Hold.depth += 1
+    try:
+        yield
+    except BaseException:
+        _Hold.depth -= 1
+        if _Hold.depth == 0:
+            _Hold.pending = False
+        raise
+    _Hold.depth -= 1
+    if _Hold.depth == 0 and _Hold.pending:
+        _Hold.pending = False
+        raise KeyboardInterrupt
 
 
 class SignalGuard:
@@ -55,6 +83,9 @@ class SignalGuard:
             log.info("stop requested", signal=signal.Signals(signum).name)
             self.stop()
         elif not self.deferred:
+            if _Hold.depth:
+                _Hold.pending = True   # raised as the held block ends
+                return
             raise KeyboardInterrupt
         # deferred: only counted (nothing written here: the main thread may be writing to the same stream)
 

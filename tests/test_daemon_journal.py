@@ -155,6 +155,53 @@ def test_a_second_signal_during_the_run_stops_it_at_once_after_writing_the_resul
     assert 5 <= doc["totals"]["attempts"] == len(doc["attempts"])
 
 
+def test_a_second_signal_while_an_attempt_is_handed_round_waits_until_every_listener_has_it(tmp_path):
+    """Found by CI (totals 33, journal 32): the second SIGTERM landed after the scoreboard had counted
+    an attempt and before the journal wrote it. Here both land inside that hand-off, in a listener
+    that sits between the two; the journal still gets the attempt, then the run stops at once."""
+    import pytest
+
+    from controller.listeners.base import CycleListener
+
+    class SignalsMidHandOff(CycleListener):
+        def on_attempt(self, view, record):
+            if record["attempt"] == 5:
+                os.kill(os.getpid(), signal.SIGTERM)
+                os.kill(os.getpid(), signal.SIGTERM)
+
+    cfg = scripted_config(world={"script": ["empty"]}, task={"attempts": 1000})
+    with pytest.raises(KeyboardInterrupt):
+        run_job(cfg, forever=True, out=tmp_path, listeners=[SignalsMidHandOff()], print_table=lambda _t: None)
+    doc = json.loads((tmp_path / "results.json").read_text())
+    assert doc["attempts"] == _records(tmp_path / "attempts.jsonl")
+    assert doc["totals"]["attempts"] == len(doc["attempts"]) == 5
+
+
+def test_held_raises_a_second_signal_at_its_end_and_lets_an_error_of_its_own_go_on():
+    import pytest
+
+    from controller.signals import held, stop_on_signals
+
+    stops = []
+    restore = stop_on_signals(lambda: stops.append(1))
+    try:
+        reached = []
+        with pytest.raises(KeyboardInterrupt):
+            with held():
+                os.kill(os.getpid(), signal.SIGTERM)   # the first: a stop is asked for
+                os.kill(os.getpid(), signal.SIGTERM)   # the second: held
+                reached.append("end of block")
+        assert stops == [1] and reached == ["end of block"]
+        with pytest.raises(ValueError):
+            with held():
+                os.kill(os.getpid(), signal.SIGTERM)
+                raise ValueError("the block's own")
+        with held():   # nothing left pending from the block that raised
+            pass
+    finally:
+        restore()
+
+
 def test_a_run_started_into_the_dir_of_a_killed_one_keeps_the_killed_runs_files(tmp_path):
     """Before: the new run opened attempts.jsonl with "w", so a daemon restarted into its --out after a
     kill -9 (what a supervisor does) wiped every attempt the killed run had kept (found by
