@@ -59,6 +59,9 @@ def test_each_verdict_follows_the_comparisons():
     assert next(c for c in claims(done, SCALE) if c.key == "C6").verdict == "contradicted"
     done["clutter-precise-power-fcn"] = _clutter(75, 100, 0.1, 239.6)  # 100x, MPPH tied to the pick
     assert next(c for c in claims(done, SCALE) if c.key == "C6").verdict == "holds"
+    done["clutter-precise"] = {"kind": "clutter", "result": {"totals": {   # ran, made no attempt: no t_c
+        "successes": 0, "attempts": 0, "success_rate": None, "mean_t_c_s": None, "mpph": 0.0}}}
+    assert next(c for c in claims(done, SCALE) if c.key == "C6").verdict == "not measured"
     del done["clutter-power"]
     c4 = next(c for c in claims(done, SCALE) if c.key == "C4")
     assert c4.verdict == "not measured"

@@ -148,10 +148,9 @@ def _c6(done: dict[str, Any]) -> Claim:
     the highest MPPH among the paper's four rows (a tie counts). A FCN slower than the sampling network
     contradicts it."""
     text = "The FCN cuts t_c by orders of magnitude against the sampling network and gives the highest MPPH"
-    rows = {row.name: done.get(f"clutter-{plan.slug(row.name)}") for row in plan.CLUTTER_ROWS[:4]}
-    if any(not r or "totals" not in r["result"] for r in rows.values()):
+    t = {row.name: _block(done, f"clutter-{plan.slug(row.name)}") for row in plan.CLUTTER_ROWS[:4]}
+    if any(b is None for b in t.values()):   # a row that made no attempt has no t_c to compare
         return Claim("C6", text, "not measured", "its steps have not run")
-    t = {name: r["result"]["totals"] for name, r in rows.items()}
     fcn, sampling = t["Precise-Power (FCN)"], t["Precise-Power"]
     ratio = sampling["mean_t_c_s"] / fcn["mean_t_c_s"] if fcn["mean_t_c_s"] else math.inf
     fast = ratio >= 50
