@@ -44,14 +44,12 @@ def held() -> Iterator[None]:
     _Hold.depth += 1
     try:
         yield
-    except BaseException:
+    finally:   # on the way out either way: the outermost block takes what is pending with it
         _Hold.depth -= 1
+        pending = _Hold.pending and _Hold.depth == 0
         if _Hold.depth == 0:
             _Hold.pending = False
-        raise
-    _Hold.depth -= 1
-    if _Hold.depth == 0 and _Hold.pending:
-        _Hold.pending = False
+    if pending:   # not reached when the block raised
         raise KeyboardInterrupt
 
 

@@ -54,7 +54,7 @@ def _share(b: dict[str, Any]) -> float:
 
 
 def _percent(b: dict[str, Any]) -> float:
-    return 100 * b["successes"] / b["attempts"]
+    return 100 * _share(b)
 
 
 def _rate(b: dict[str, Any]) -> str:
