@@ -14,7 +14,7 @@ import numpy as np
 
 from adapters.core.camera import CameraModel
 from adapters.core.profiles import GripperProfile
-from adapters.core.values import Grip, Motion, ObjectTruth, Observation, ToolTarget
+from adapters.core.values import Grip, Motion, ObjectTruth, Observation, PushTarget, ToolTarget
 
 
 class Gripper(ABC):
@@ -99,7 +99,7 @@ class World(Arm, Camera):
     """A cell: the bins and objects, the arm that moves the tool, and the camera. What a world can do
     beyond that it says by type: `Oracle` (a simulator's ground truth of each attempt), `SceneOracle`
     (of the whole scene, which the `truth` policy reads), `NamedObjects` (one named object alone in
-    the bin, which `eval single` needs)."""
+    the bin, which `eval single` needs), `Pusher` (a push with the closed fingers, `[policy] push`)."""
 
     #: which grippers this world can mount: "scripted", "pybullet", "real"
     backend: str = ""
@@ -156,3 +156,13 @@ class NamedObjects(ABC):
         """The objects of the set spec `objects` (`ycb_l1+ycb_l2`), each as the spec of that one
         object, `<set>:<name>` (`ycb_l1:tennis_ball`). `[task] objects` accepts such a spec: with
         `num_objects = 1` the scene is that object alone (how `graspcell eval single` asks)."""
+
+
+class Pusher(ABC):
+    """A world whose arm can push with the closed fingers: what `[policy] push = true` needs."""
+
+    @abstractmethod
+    def push(self, target: PushTarget) -> Motion:
+        """From home to above the start, the guarded descent to the push height, the straight push
+        along `target.yaw_rad` (force-guarded: it stops where the force passes the guard), then up and
+        home. `collided` reports a stop by force; the duration is that of the whole motion."""

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adapters.core.values import Observation, ToolTarget
+from adapters.core.values import Observation, PushTarget, ToolTarget
 
 
 @dataclass(frozen=True)
@@ -24,6 +24,53 @@ class Grasp:
 
     def __post_init__(self):
         object.__setattr__(self, "angle", self.angle % math.pi)
+
+
+@dataclass(frozen=True)
+class Push:
+    """A straight push with the closed fingers, in image pixels: the fingertips go down at (u, v),
+    `height_m` above the bin floor, and travel `length_m` (on the table) in the image direction
+    `angle` (radians in [0, 2 pi), from +u towards +v: the way they move). `reason` says why the rule
+    chose it (`wall`, `corner`, `too_wide`, ...); `object` names what it pushes where that is known."""
+
+    u: float
+    v: float
+    angle: float
+    length_m: float
+    height_m: float
+    score: float = 0.0
+    reason: str = ""
+    object: str | None = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "angle", self.angle % (2 * math.pi))
+
+
+def push_target(push: Push, observation: Observation) -> PushTarget:
+    """Where the tool goes for `push`: the table point under its start pixel (on the bin floor, so
+    that the start need not lie on anything), `height_m` above the floor, moving along the table
+    direction of its image angle."""
+    cam = observation.camera
+    depth = None
+    if observation.depth is not None:
+        u0, v0, u1, v1 = observation.search_region
+        depth = floor_depth(observation.depth[v0:v1, u0:u1])
+    if depth is None:
+        depth = float(cam.pose[2, 3])
+    x, y, floor_z = cam.pixel_to_table(push.u, push.v, depth)
+    return PushTarget(x, y, max(floor_z, 0.0) + push.height_m, cam.image_direction_to_yaw(push.angle), push.length_m)
+
+
+class PushRule(ABC):
+    """Chooses a push for an observation where no grasp reaches the policy's bar (`[policy] push`).
+    Construct without I/O."""
+
+    #: reads the simulator's ground truth (Observation.scene), as the `truth` policy does
+    needs_scene_truth: bool = False
+
+    @abstractmethod
+    def choose(self, observation: Observation) -> Push | None:
+        """The push to make now, or None when no push would help."""
 
 
 def open_fingers_inside(u, v, angle, span_px: float, region: tuple[int, int, int, int]):

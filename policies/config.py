@@ -16,6 +16,11 @@ class PolicyConfig(AdapterConfig):
     """The policy reads the simulator's ground truth (an upper bound, no policy for a real cell): on
     the config model so that a swap can be refused without importing the policy (torch)."""
 
+    push: bool = False
+    """Push with the closed fingers where no grasp reaches the policy's bar (policies/push.py chooses
+    where; `truth` pushes with the simulator's exact poses). Off unless set: the paper's protocol had
+    no push; config/default.toml turns it on."""
+
     seed: int | None = Field(default=None, ge=0)
     """Seed of the policy's own randomness; default: the cell's seed."""
 

@@ -9,6 +9,7 @@ from statemachine.exceptions import TransitionNotAllowed
 from controller.cycle.machine import PickCycle
 
 IN_ATTEMPT = ("approach", "close", "lift", "verify")  # a grasp is in flight here
+IN_PUSH = ("push",)                                   # a push is in flight here
 
 EVENTS = [e.id for e in PickCycle.events]
 
@@ -16,25 +17,31 @@ EVENTS = [e.id for e in PickCycle.events]
 NATURAL = {
     "idle": "start", "observe": "observed", "plan": "planned", "approach": "reached", "close": "closed",
     "lift": "lifted", "verify": "verified_ok", "place": "placed", "reset": "reset_done", "fault": "recover",
-    "paused": "stop",
+    "paused": "stop", "push": "pushed",
 }
 
 event_data = st.fixed_dictionaries({}, optional={
     "objects_left": st.integers(0, 3),
     "duration_s": st.floats(0, 20, allow_nan=False),
     "has_object": st.booleans(),
+    "outcome": st.sampled_from(["moved", "no_move", "collision"]),
 })
 steps = st.lists(st.tuples(st.sampled_from(EVENTS), event_data), max_size=80)
-limits = st.tuples(st.integers(1, 6), st.integers(1, 4), st.integers(1, 4))
+limits = st.tuples(st.integers(1, 6), st.integers(1, 4), st.integers(1, 4), st.integers(1, 3))
 
 
 def check_invariants(m: PickCycle, finished: list) -> None:
-    """`finished`: every attempt the machine has ended so far (take_finished after each event)."""
-    assert m.in_flight == (m.state in IN_ATTEMPT), "a grasp is in flight exactly inside an attempt"
-    assert m.attempts == len(finished) + (1 if m.in_flight else 0), "every attempt begun ends exactly once"
-    assert [f.number for f in finished] == list(range(1, len(finished) + 1))
+    """`finished`: every attempt and push the machine has ended so far (take_finished after each event)."""
+    grasps = [f for f in finished if f.kind == "grasp"]
+    pushes = [f for f in finished if f.kind == "push"]
+    assert m.in_flight == (m.state in IN_ATTEMPT + IN_PUSH), "something is in flight exactly inside an attempt or a push"
+    assert m.attempts == len(grasps) + (m.state in IN_ATTEMPT), "every attempt begun ends exactly once"
+    assert m.pushes == len(pushes) + (m.state in IN_PUSH), "every push begun ends exactly once"
+    assert [f.number for f in grasps] == list(range(1, len(grasps) + 1))
+    assert [f.number for f in pushes] == list(range(1, len(pushes) + 1)), "pushes have numbers of their own"
+    assert m.consecutive_pushes <= m.consecutive_pushes_limit
     tail = 0
-    for f in reversed(finished):
+    for f in reversed(grasps):
         if f.success:
             break
         tail += 1
@@ -53,8 +60,8 @@ def test_invariants_hold_under_any_event_sequence(sequence, lims):
 
 def drive(sequence, lims, check: bool = False) -> PickCycle:
     """A machine after `sequence`; refused events must leave the state as it was."""
-    budget, k, r = lims
-    m = PickCycle(budget=budget, consecutive_failures_limit=k, consecutive_faults_limit=r)
+    budget, k, r, q = lims
+    m = PickCycle(budget=budget, consecutive_failures_limit=k, consecutive_faults_limit=r, consecutive_pushes_limit=q)
     m.finished_log = []
     for event, data in sequence:
         before = m.state

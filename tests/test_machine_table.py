@@ -24,14 +24,15 @@ PATHS = {
     "verify": ["start", "observed", "planned", "reached", "closed", "lifted"],
     "place": ["start", "observed", "planned", "reached", "closed", "lifted", "verified_ok"],
     "reset": ["start", "observed", "planned", "collided"],
+    "push": ["start", "observed", "push_planned"],
     "paused": ["start", "pause"],
     "fault": ["start", "failed"],
     "done": ["stop"],
 }
 
 IN_ATTEMPT = ("approach", "close", "lift", "verify")  # a grasp is in flight here
-HELD = ("approach", "close", "lift", "verify", "place", "reset", "fault")  # requests are held here
-WORKING = ("idle", "observe", "plan", "approach", "close", "lift", "verify", "place", "reset")
+HELD = ("approach", "close", "lift", "verify", "place", "reset", "push", "fault")  # requests are held here
+WORKING = ("idle", "observe", "plan", "approach", "close", "lift", "verify", "place", "reset", "push")
 
 # (state, event) -> next state, every guard false (objects left, budget left, no request pending).
 ALLOWED = {
@@ -39,6 +40,8 @@ ALLOWED = {
     ("observe", "observed"): "plan",
     ("plan", "planned"): "approach",
     ("plan", "no_grasp"): "done",
+    ("plan", "push_planned"): "push",   # may_push: no push made yet
+    ("push", "pushed"): "reset",
     ("approach", "reached"): "close",
     ("approach", "collided"): "reset",
     ("close", "closed"): "lift",
@@ -99,7 +102,7 @@ DISALLOWED = sorted(set(itertools.product(STATES, EVENTS)) - set(ALLOWED))
 def test_disallowed_transition_is_refused_without_change(state, event):
     m = machine_in(state)
     def snapshot():
-        return (m.state, m.attempts, m.consecutive_failures, m.consecutive_faults, m.fault_reason, m.attempt,
+        return (m.state, m.attempts, m.pushes, m.consecutive_pushes, m.consecutive_failures, m.consecutive_faults, m.fault_reason, m.attempt,
                 m.finished, m.pause_requested, m.end_requested)
 
     before = snapshot()
@@ -178,7 +181,7 @@ def test_held_stop_ends_the_trial_at_the_next_safe_point(state):
     finish = {"approach": ["reached", "closed", "lifted", "verified_ok", "placed"],
               "close": ["closed", "lifted", "verified_ok", "placed"], "lift": ["lifted", "verified_ok", "placed"],
               "verify": ["verified_ok", "placed"], "place": ["placed"], "reset": ["reset_done"],
-              "fault": ["recover", "reset_done"]}[state]
+              "push": ["pushed", "reset_done"], "fault": ["recover", "reset_done"]}[state]
     for e in finish:
         m.send(e)
     assert (m.state, m.end_reason) == ("done", "stopped")
@@ -221,3 +224,54 @@ def test_two_grasps_are_never_in_flight():
     m = machine_in("approach")
     with pytest.raises(RuntimeError):
         m._begin_attempt()
+
+
+# ----------------------------------------------------------------- pushes
+
+PUSH_ROUND = ["observed", "push_planned", "pushed", "reset_done"]
+
+
+def test_a_push_is_numbered_apart_and_spends_no_grasp_budget():
+    m = PickCycle(budget=1, consecutive_failures_limit=1, push_offset=4, attempt_offset=10)
+    m.send("start")
+    m.send("observed", objects_left=5)
+    m.send("push_planned", push="P", t_c_s=0.25)
+    assert (m.push_number, m.attempt_number, m.attempts, m.pushes) == (5, None, 0, 1)
+    m.send("pushed", duration_s=3.0, outcome="no_move")
+    finished = m.take_finished()
+    assert (finished.kind, finished.number, finished.outcome.value, finished.t_c_s, finished.t_e_s) == (
+        "push", 5, "no_move", 0.25, 3.0)
+    m.send("reset_done")   # a push neither spends the budget of one grasp nor counts as a failure
+    assert (m.state, m.consecutive_failures) == ("observe", 0)
+
+
+@pytest.mark.parametrize("limit", [1, 2, 3])
+def test_pushes_with_no_grasp_between_stop_at_the_limit(limit):
+    m = PickCycle(budget=100, consecutive_pushes_limit=limit)
+    m.send("start")
+    for _ in range(limit):
+        for e in PUSH_ROUND:
+            m.send(e, **DATA.get(e, {}))
+    m.send("observed", objects_left=5)
+    assert not m.may_push()
+    with pytest.raises(TransitionNotAllowed):
+        m.send("push_planned")
+    m.send("planned")   # a grasp attempt begins: pushes may follow again
+    assert m.may_push() and m.consecutive_pushes == 0
+
+
+def test_a_fault_in_a_push_ends_it_with_the_push_outcomes():
+    m = machine_in("push")
+    m.send("timed_out", error="arm silent")
+    finished = m.take_finished()
+    assert (m.state, finished.kind, finished.outcome.value) == ("fault", "push", "timeout")
+    assert m.consecutive_faults == 1 and m.consecutive_failures == 0
+
+
+def test_a_stop_during_a_push_is_held_until_it_ends():
+    m = machine_in("push")
+    m.send("stop")
+    assert m.state == "push"
+    m.send("pushed", outcome="moved")
+    m.send("reset_done")
+    assert (m.state, m.end_reason) == ("done", "stopped")

@@ -73,10 +73,14 @@ class CameraModel:
         return float(k.fx * p_cam[0] / depth + k.cx), float(k.fy * p_cam[1] / depth + k.cy), float(depth)
 
     def image_angle_to_yaw(self, angle_rad: float) -> float:
-        """Table yaw of a direction drawn at `angle_rad` in the image, folded to [0, pi)."""
+        """Table yaw of a direction drawn at `angle_rad` in the image, folded to [0, pi) (an axis)."""
+        return self.image_direction_to_yaw(angle_rad) % math.pi
+
+    def image_direction_to_yaw(self, angle_rad: float) -> float:
+        """Table yaw, in [0, 2 pi), of the way an arrow drawn at `angle_rad` in the image points."""
         r = self.pose[:3, :3]
         d = r @ np.array([math.cos(angle_rad), math.sin(angle_rad), 0.0])
-        return math.atan2(d[1], d[0]) % math.pi
+        return math.atan2(d[1], d[0]) % (2 * math.pi)
 
     def yaw_to_image_angle(self, yaw_rad: float) -> float:
         r = self.pose[:3, :3].T

@@ -7,6 +7,7 @@ stopped by force, how long the motion took), never what it was asked to do; the 
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +25,16 @@ class Outcome(str, enum.Enum):
     COLLISION = "collision"  # the force guard stopped the approach
     TIMEOUT = "timeout"      # an adapter call overran its state's bound during the attempt
     ERROR = "error"          # an adapter call raised during the attempt
+
+
+class PushOutcome(str, enum.Enum):
+    """How one push ended; exactly one per push (a push is not a grasp attempt: it has its own tally)."""
+
+    MOVED = "moved"          # what lay in the pushed corridor moved (the depth there changed)
+    NO_MOVE = "no_move"      # the push ran its length and nothing in the corridor moved
+    COLLISION = "collision"  # the force guard stopped the descent to the push height or the push itself
+    TIMEOUT = "timeout"      # an adapter call overran the push state's bound
+    ERROR = "error"          # an adapter call raised during the push
 
 
 @dataclass(frozen=True)
@@ -91,6 +102,24 @@ class ToolTarget:
     z_m: float       # height of the grasp point above the table (top of what is there)
     yaw_rad: float   # direction in which the jaws close, in [0, pi)
     at_height: bool = False   # z_m is where the fingertips go (a fixed pick height), not a seen top
+
+
+@dataclass(frozen=True)
+class PushTarget:
+    """A straight push on the table frame: the closed fingertips go down at (x_m, y_m) to `z_m` above
+    the table, travel `length_m` along the table direction `yaw_rad` (radians, [0, 2 pi): the way
+    they move, not an axis), rise and go home."""
+
+    x_m: float
+    y_m: float
+    z_m: float
+    yaw_rad: float
+    length_m: float
+
+    @property
+    def end(self) -> tuple[float, float]:
+        """Where the fingertips stop, table frame."""
+        return (self.x_m + self.length_m * math.cos(self.yaw_rad), self.y_m + self.length_m * math.sin(self.yaw_rad))
 
 
 @dataclass(frozen=True)

@@ -34,6 +34,8 @@ class Timeouts(StrictModel):
     """place: carrying to the place bin (or back) and letting go."""
     reset: float = Field(default=30.0, gt=0, le=MAX_TIMEOUT_S)
     """reset: opening the gripper and going home after a miss or a fault."""
+    push: float = Field(default=30.0, gt=0, le=MAX_TIMEOUT_S)
+    """push: closing the fingers, the push there and back, and the frame after it (`[policy] push`)."""
 
 
 class CycleConfig(StrictModel):
@@ -41,6 +43,9 @@ class CycleConfig(StrictModel):
     """End a trial after this many failed attempts in a row (VGN's protocol uses 2)."""
     consecutive_faults_limit: int = Field(default=3, ge=1, le=1000)
     """Stop after this many faults in a row, recovery notwithstanding."""
+    consecutive_pushes_limit: int = Field(default=3, ge=1, le=1000)
+    """With `[policy] push`: at most this many pushes with no grasp attempt between them; then a plan
+    with no grasp ends the trial `no_grasp` as it does without pushes."""
     failure_memory_px: float = Field(default=8.0, ge=0, le=100_000)
     """A grasp within this distance of one that failed in this trial, ..."""
     failure_memory_angle_deg: float = Field(default=10.0, ge=0, le=90)

@@ -6,7 +6,12 @@ performs each state's work and reports what happened as an event; listeners watc
     idle -start-> observe -observed-> plan -planned-> approach -reached-> close -closed-> lift
       -lifted-> verify -verified_ok-> place -placed-> observe ...
     collided / verified_empty -> reset -reset_done-> observe ...
+    plan -push_planned-> push -pushed-> reset -reset_done-> observe ...   (`[policy] push`)
     timed_out / failed (any working state) -> fault -recover-> reset | done
+
+A push is not a grasp attempt: it has its own numbers and tally, spends none of the trial's grasp
+budget and breaks no run of failures; `consecutive_pushes_limit` pushes without a grasp between them
+is as many as the plan step may make.
 
 Safe points are idle, observe, plan and paused: a `pause` or `stop` there acts at once. Anywhere
 else (nothing is ever interrupted between approach and the end of the attempt) the request is
@@ -20,11 +25,12 @@ from typing import Any
 
 from statemachine import State, StateMachine
 
-from adapters.core.values import Outcome
+from adapters.core.values import Outcome, PushOutcome
 from controller.config.compose import TaskConfig
 from controller.config.cycle import CycleConfig
 
-_DEFAULTS = {k: CycleConfig.model_fields[k].default for k in ("consecutive_failures_limit", "consecutive_faults_limit")}
+_DEFAULTS = {k: CycleConfig.model_fields[k].default
+             for k in ("consecutive_failures_limit", "consecutive_faults_limit", "consecutive_pushes_limit")}
 _DEFAULT_BUDGET = TaskConfig.model_fields["attempts"].default
 
 @dataclass
@@ -34,16 +40,18 @@ class AttemptInFlight:
     t_c_s: float
     t_e_s: float = 0.0
     closed_on_something: bool = False
+    kind: str = "grasp"         # or "push": then `grasp` is the push and `number` counts pushes
 
 
 @dataclass(frozen=True)
 class FinishedAttempt:
     number: int
     grasp: Any
-    outcome: Outcome
+    outcome: Outcome | PushOutcome
     t_c_s: float
     t_e_s: float
     fault: str | None = None    # the fault that ended it (timeout, error)
+    kind: str = "grasp"
 
     @property
     def success(self) -> bool:
@@ -68,6 +76,7 @@ class PickCycle(StateMachine):
     verify = State()
     place = State()
     reset = State()
+    push = State()
     paused = State()
     fault = State()
     done = State(final=True)
@@ -80,6 +89,8 @@ class PickCycle(StateMachine):
     observed = observe.to(done, cond="bin_clear", on="_end_bin_clear") | observe.to(plan)
     planned = plan.to(approach, on="_begin_attempt")
     no_grasp = plan.to(done, on="_end_no_grasp")
+    push_planned = plan.to(push, cond="may_push", on="_begin_push")
+    pushed = push.to(reset, on="_pushed")
     reached = approach.to(close, on="_moved")
     collided = approach.to(reset, on="_collided")
     closed = close.to(lift, on="_closed")
@@ -96,31 +107,36 @@ class PickCycle(StateMachine):
         | reset.to(paused, cond="pause_requested", on="_pause_taken")
         | reset.to(observe)
     )
-    timed_out = fault.from_(idle, observe, plan, approach, close, lift, verify, place, reset, on="_timed_out")
-    failed = fault.from_(idle, observe, plan, approach, close, lift, verify, place, reset, on="_failed")
+    timed_out = fault.from_(idle, observe, plan, approach, close, lift, verify, place, reset, push, on="_timed_out")
+    failed = fault.from_(idle, observe, plan, approach, close, lift, verify, place, reset, push, on="_failed")
     recover = fault.to(done, cond="faults_exhausted", on="_end_faults") | fault.to(reset)
     pause = (
         paused.from_(idle, observe, plan)
-        | _held(approach, close, lift, verify, place, reset, fault, on="_request_pause")
+        | _held(approach, close, lift, verify, place, reset, push, fault, on="_request_pause")
         | paused.to.itself(internal=True)
     )
-    resume = paused.to(observe) | _held(approach, close, lift, verify, place, reset, fault, on="_cancel_pause")
+    resume = paused.to(observe) | _held(approach, close, lift, verify, place, reset, push, fault, on="_cancel_pause")
     stop = (
         done.from_(idle, observe, plan, paused, on="_end_stopped")
-        | _held(approach, close, lift, verify, place, reset, fault, on="_request_stop")
+        | _held(approach, close, lift, verify, place, reset, push, fault, on="_request_stop")
     )
 
     def __init__(self, *, trial: int = 1, budget: int = _DEFAULT_BUDGET,
                  consecutive_failures_limit: int = _DEFAULTS["consecutive_failures_limit"],
-                 consecutive_faults_limit: int = _DEFAULTS["consecutive_faults_limit"], attempt_offset: int = 0,
-                 listeners: list[Any] | None = None, **kwargs: Any):
+                 consecutive_faults_limit: int = _DEFAULTS["consecutive_faults_limit"],
+                 consecutive_pushes_limit: int = _DEFAULTS["consecutive_pushes_limit"], attempt_offset: int = 0,
+                 push_offset: int = 0, listeners: list[Any] | None = None, **kwargs: Any):
         """The limits default to the config's own defaults ([task] attempts, [cycle]): one default per key."""
         self.trial = trial
         self.budget = budget
         self.consecutive_failures_limit = consecutive_failures_limit
         self.consecutive_faults_limit = consecutive_faults_limit
+        self.consecutive_pushes_limit = consecutive_pushes_limit
         self.attempt_offset = attempt_offset  # attempt numbers run on across the trials of a run
+        self.push_offset = push_offset        # and so do push numbers, a sequence of their own
         self.attempts = 0
+        self.pushes = 0
+        self.consecutive_pushes = 0           # pushes since the last grasp attempt began
         self.consecutive_failures = 0
         self.consecutive_faults = 0
         self.fault_reason: str | None = None
@@ -146,7 +162,15 @@ class PickCycle(StateMachine):
 
     @property
     def attempt_number(self) -> int | None:
-        return self.attempt.number if self.attempt else (self.finished.number if self.finished else None)
+        """The grasp attempt in flight (or just ended); None while a push is."""
+        latest = self.attempt or self.finished
+        return latest.number if latest is not None and latest.kind == "grasp" else None
+
+    @property
+    def push_number(self) -> int | None:
+        """The push in flight (or just ended); None otherwise."""
+        latest = self.attempt or self.finished
+        return latest.number if latest is not None and latest.kind == "push" else None
 
     # ------------------------------------------------------------ guards
     def bin_clear(self, objects_left: int | None = None) -> bool:
@@ -154,6 +178,11 @@ class PickCycle(StateMachine):
 
     def trial_over(self) -> bool:
         return self._over_reason() is not None
+
+    def may_push(self) -> bool:
+        """Whether the plan step may push now: fewer than `consecutive_pushes_limit` pushes since the
+        last grasp attempt began (so that a trial of pushes that help nothing ends)."""
+        return self.consecutive_pushes < self.consecutive_pushes_limit
 
     def faults_exhausted(self) -> bool:
         return self.consecutive_faults >= self.consecutive_faults_limit
@@ -179,7 +208,19 @@ class PickCycle(StateMachine):
         if self.attempt is not None:
             raise RuntimeError("a grasp is already in flight")
         self.attempts += 1
+        self.consecutive_pushes = 0
         self.attempt = AttemptInFlight(self.attempt_offset + self.attempts, grasp, t_c_s)
+
+    def _begin_push(self, push: Any = None, t_c_s: float = 0.0) -> None:
+        if self.attempt is not None:
+            raise RuntimeError("an attempt is already in flight")
+        self.pushes += 1
+        self.consecutive_pushes += 1
+        self.attempt = AttemptInFlight(self.push_offset + self.pushes, push, t_c_s, kind="push")
+
+    def _pushed(self, duration_s: float = 0.0, outcome: PushOutcome = PushOutcome.MOVED) -> None:
+        self.attempt.t_e_s += duration_s
+        self._finish(PushOutcome(outcome))
 
     def _moved(self, duration_s: float = 0.0) -> None:
         self.attempt.t_e_s += duration_s
@@ -209,18 +250,21 @@ class PickCycle(StateMachine):
         self.consecutive_faults += 1
         self.fault_reason = f"{kind} in {self.state}: {error}" if error is not None else f"{kind} in {self.state}"
         if self.attempt is not None:
+            if self.attempt.kind == "push":
+                outcome = PushOutcome(outcome.value)
             self._finish(outcome, self.fault_reason)
 
-    def _finish(self, outcome: Outcome, fault: str | None = None) -> None:
+    def _finish(self, outcome: Outcome | PushOutcome, fault: str | None = None) -> None:
         a = self.attempt
         self.attempt = None
-        if outcome is Outcome.SUCCESS:
-            self.consecutive_failures = 0
-        else:
-            self.consecutive_failures += 1
-        if outcome not in (Outcome.TIMEOUT, Outcome.ERROR):
+        if a.kind == "grasp":   # a push neither is a grasp's success nor breaks a run of failures
+            if outcome is Outcome.SUCCESS:
+                self.consecutive_failures = 0
+            else:
+                self.consecutive_failures += 1
+        if outcome.value not in (Outcome.TIMEOUT.value, Outcome.ERROR.value):
             self.consecutive_faults = 0
-        self.finished = FinishedAttempt(a.number, a.grasp, outcome, a.t_c_s, a.t_e_s, fault)
+        self.finished = FinishedAttempt(a.number, a.grasp, outcome, a.t_c_s, a.t_e_s, fault, a.kind)
 
     def _request_pause(self) -> None:
         self.pause_requested = True
