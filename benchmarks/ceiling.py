@@ -39,7 +39,7 @@ VARIANTS = {
 
 
 def policy_sets(policy: str, world_sets: list[str]) -> list[str]:
-    sets = [f"policy.type={policy}"]
+    sets = [f"policy.type={policy}", "policy.push=false"]   # the paper's protocol: grasps only
     insertion = [s for s in world_sets if s.startswith("world.insertion_m=")]
     if policy == "truth" and insertion:   # truth judges clearance at the depth the tips really go to
         sets.append("policy.insertion_m=" + insertion[0].partition("=")[2])

@@ -62,11 +62,12 @@ def envelope(schema: str, cell: str, seq: int, t: float | None = None) -> dict[s
 def state_message(cell: str, seq: int, *, state: str, prev: str | None, event: str | None,
                   attempt: int | None, gripper: str, policy: str, trial: int,
                   objects_left: int | None = None, pending: Mapping[str, Any] | None = None,
-                  t: float | None = None) -> dict[str, Any]:
-    """`pending`: requests taken but not yet applied (pause, stop, a gripper or policy swap)."""
+                  push: int | None = None, t: float | None = None) -> dict[str, Any]:
+    """`pending`: requests taken but not yet applied (pause, stop, a gripper or policy swap); `push`:
+    the push in flight or just ended (pushes are numbered apart from attempts), else null."""
     return {
         **envelope(STATE, cell, seq, t),
-        "state": state, "prev": prev, "event": event, "attempt": attempt,
+        "state": state, "prev": prev, "event": event, "attempt": attempt, "push": push,
         "gripper": gripper, "policy": policy, "trial": trial,
         "objects_left": objects_left, "pending": dict(pending or {}),
     }
@@ -143,7 +144,7 @@ def _or_null(check: tuple) -> tuple:
 _POSITIVE_INT = (lambda x: _is_int(x) and x >= 0, "a non-negative integer")
 _FIELDS: dict[str, dict[str, tuple]] = {
     STATE: {"state": _NAME, "prev": _or_null(_NAME), "event": _or_null(_NAME), "attempt": _or_null(_POSITIVE_INT),
-            "gripper": _NAME, "policy": _NAME, "trial": _or_null(_POSITIVE_INT), "objects_left": _or_null(_POSITIVE_INT),
+            "push": _or_null(_POSITIVE_INT), "gripper": _NAME, "policy": _NAME, "trial": _or_null(_POSITIVE_INT), "objects_left": _or_null(_POSITIVE_INT),
             "pending": _or_null((lambda x: isinstance(x, dict), "an object"))},
     ATTEMPT: {"attempt": _POSITIVE_INT, "trial": _POSITIVE_INT, "success": _BOOL, "outcome": _NAME,
               "t_c_s": _or_null(_NUM), "t_e_s": _or_null(_NUM), "gripper": _NAME, "policy": _NAME,
@@ -152,7 +153,7 @@ _FIELDS: dict[str, dict[str, tuple]] = {
     SUMMARY: {"trial": _POSITIVE_INT, "attempts": _POSITIVE_INT, "successes": _POSITIVE_INT,
               "failures": _POSITIVE_INT, "success_rate": _or_null(_NUM), "mean_t_c_s": _or_null(_NUM),
               "mean_t_e_s": _or_null(_NUM), "mpph": _or_null(_NUM), "objects_left": _or_null(_POSITIVE_INT),
-              "done": _BOOL, "reason": _or_null(_NAME)},
+              "done": _BOOL, "reason": _or_null(_NAME), "pushes": _or_null(_POSITIVE_INT)},
 }
 
 

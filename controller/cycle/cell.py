@@ -9,12 +9,12 @@ from __future__ import annotations
 
 from typing import Any
 
-from adapters.base import Gripper, SceneOracle, World
+from adapters.base import Gripper, Pusher, SceneOracle, World
 from adapters.gripper_config import GripperConfig
 from adapters.core.errors import ConfigError
 from controller.config import registry
 from controller.config.compose import Config
-from policies.base import Policy
+from policies.base import Policy, PushRule
 
 
 def build_world(cfg: Config) -> World:
@@ -44,6 +44,18 @@ def check_fits(policy: Policy, world: World, policy_type: str, world_type: str) 
         warn_if_sim_trained(getattr(getattr(policy, "cfg", None), "model", ""), world.backend)
 
 
+def build_push_rule(cfg: Config, world: World) -> PushRule | None:
+    """The push rule `[policy] push` asks for (None when off); ConfigError on a world that cannot push."""
+    if not cfg.policy.push:
+        return None
+    if not isinstance(world, Pusher):
+        raise ConfigError(f"policy.push: world '{cfg.world.type}' cannot push (it is no adapters.base.Pusher); "
+                          "set policy.push = false")
+    from policies.push import push_rule_for
+
+    return push_rule_for(cfg.policy)
+
+
 class Cell:
     def __init__(self, cfg: Config):
         self.cfg = cfg
@@ -51,8 +63,14 @@ class Cell:
         self.gripper: Gripper = build_gripper(cfg.gripper, self.world)
         self.policy: Policy = build_policy(cfg)
         check_fits(self.policy, self.world, cfg.policy.type, cfg.world.type)
+        self.push_rule: PushRule | None = build_push_rule(cfg, self.world)
         self.policy_name = cfg.policy.type
         self._opened = False
+
+    @property
+    def needs_scene_truth(self) -> bool:
+        """Whether the policy or the push rule plans from the simulator's ground truth."""
+        return self.policy.needs_scene_truth or (self.push_rule is not None and self.push_rule.needs_scene_truth)
 
     # ------------------------------------------------------------ lifecycle
     def open(self) -> "Cell":
@@ -90,5 +108,7 @@ class Cell:
         """Plan with the policy `cfg` describes (from controller.cycle.commands.check_policy)."""
         policy = build_policy(cfg)
         check_fits(policy, self.world, cfg.policy.type, self.cfg.world.type)
+        push_rule = build_push_rule(cfg, self.world)
         policy.load()
         self.policy, self.policy_name, self.cfg = policy, cfg.policy.type, self.cfg.replace(policy=cfg.policy)
+        self.push_rule = push_rule

@@ -3,7 +3,7 @@
 Listeners watch; none of them steers. Each hook gets a `CycleView`: a frozen snapshot of the cycle
 that the runner builds once per change (every transition, a request taken, a swap applied), shared
 by all listeners. What happened comes as typed values (controller/cycle/records.py): a `Plan` after
-each planning step, an `Attempt` when an attempt ends; the machine's events carry only what the
+each planning step, an `Attempt` when an attempt ends, a `PushAttempt` when a push does; the machine's events carry only what the
 machine itself decides on. A listener that must end the run (a dataset that is full, a collection that makes
 no progress) puts `stop` on the runner's `CommandQueue` (controller/cycle/commands.py), like any command.
 """
@@ -16,7 +16,7 @@ from controller.config.compose import Config
 
 if TYPE_CHECKING:  # pragma: no cover
     from adapters.core.values import Observation
-    from controller.cycle.records import Attempt, Plan
+    from controller.cycle.records import Attempt, Plan, PushAttempt
 
 
 class CycleView(NamedTuple):
@@ -37,6 +37,7 @@ class CycleView(NamedTuple):
     pending_gripper: str | None    # a swap waiting for the next observe
     pending_policy: str | None
     cfg: Config                    # the live config (follows the hot swaps)
+    push: int | None = None        # the push in flight or just ended (numbered across the run, apart)
 
     @property
     def ending(self) -> bool:
@@ -74,6 +75,9 @@ class CycleListener:
         """After each planning step, before the arm moves (`plan.chosen` None: the trial ends no_grasp)."""
 
     def on_attempt(self, view: CycleView, attempt: Attempt) -> None: ...
+
+    def on_push(self, view: CycleView, push: PushAttempt) -> None:
+        """When a push ends (`[policy] push`): pushes are not grasp attempts and come only here."""
 
     def on_summary(self, view: CycleView, summary: dict[str, Any]) -> None:
         """After each attempt and at the end of each trial (`summary["done"]`)."""

@@ -25,7 +25,7 @@ from statemachine.exceptions import TransitionNotAllowed
 
 from adapters.core.errors import AdapterError, AdapterTimeout, Aborted, ConfigError
 from adapters.base import Oracle
-from adapters.core.values import Observation, ToolTarget
+from adapters.core.values import Observation, PushOutcome, ToolTarget
 from controller.cycle.bounded import BoundedCaller, pin_current_thread
 from controller.cycle.cell import Cell
 from controller.cycle.commands import TABLE, CommandQueue, Request
@@ -34,9 +34,10 @@ from controller.cycle.failure_memory import FailureMemory
 from controller.cycle.listener import CycleListener, CycleView, MachineBridge
 from controller.cycle.scoreboard import Scoreboard
 from controller.cycle.machine import PickCycle
-from controller.cycle.records import Attempt, ChosenGrasp, Plan
+from controller.cycle.push_check import push_moved
+from controller.cycle.records import Attempt, ChosenGrasp, ChosenPush, Plan, PushAttempt
 from controller.cycle.verify import Verifier
-from policies.base import tool_target
+from policies.base import push_target, tool_target
 
 log = structlog.get_logger("graspcell.runner")
 
@@ -66,13 +67,14 @@ class Runner:
         self._observation: Observation | None = None
         self._baseline = None
         self._chosen: ChosenGrasp | None = None
+        self._push: ChosenPush | None = None
         self._ending: dict[str, Any] = {}      # what the attempt's last steps saw: verdict, truth, views
         self._rng = random.Random(cfg.cell.seed)
         self._steps = {
             "idle": self._do_idle, "observe": self._do_observe, "plan": self._do_plan,
             "approach": self._do_approach, "close": self._do_close, "lift": self._do_lift,
             "verify": self._do_verify, "place": self._do_place, "reset": self._do_reset,
-            "fault": self._do_fault, "paused": self._do_paused,
+            "push": self._do_push, "fault": self._do_fault, "paused": self._do_paused,
         }
 
     @property
@@ -113,7 +115,8 @@ class Runner:
             trial=trial, budget=cfg.task.attempts,
             consecutive_failures_limit=c.consecutive_failures_limit,
             consecutive_faults_limit=c.consecutive_faults_limit,
-            attempt_offset=self.scoreboard.attempts,
+            consecutive_pushes_limit=c.consecutive_pushes_limit,
+            attempt_offset=self.scoreboard.attempts, push_offset=self.scoreboard.pushes,
             listeners=[MachineBridge(self._transitioned)],
         )
         structlog.contextvars.bind_contextvars(cell=cfg.cell.id, trial=trial, attempt=None)
@@ -164,7 +167,7 @@ class Runner:
         self._apply_swaps()
         world = self.cell.world
         calls = [(world.capture,), (world.verify_frame,), (world.objects_left,)]
-        if self.cell.policy.needs_scene_truth:
+        if self.cell.needs_scene_truth:
             calls += [(world.scene_truth,), (world.true_depth,)]
         done = self._work("observe", *calls)
         if done is None:
@@ -188,13 +191,48 @@ class Runner:
                                     random_share=c.explore_random)
         t_c = done[0].t_c_s + time.perf_counter() - start
         self._chosen = None if choice is None else ChosenGrasp(choice[0], self._target(choice[0], obs), choice[1])
+        self._push = None
         self._ending = {}
-        if self._chosen is None:
-            self.machine.send("no_grasp")
-        else:
+        if self._chosen is None and self.cell.push_rule is not None and self.machine.may_push():
+            pushed = self._work("plan", (self._choose_push, obs))
+            if pushed is None:
+                return
+            self._push, push_t_c = pushed[0]
+            t_c += push_t_c
+        if self._chosen is not None:
             self.machine.send("planned", grasp=self._chosen, t_c_s=t_c)
-        # after the transition, so that the view numbers the attempt the plan begins
-        self._emit("on_plan", self.view, Plan(obs, self._chosen, done[0].quality, t_c))
+        elif self._push is not None:
+            self.machine.send("push_planned", push=self._push, t_c_s=t_c)
+        else:
+            self.machine.send("no_grasp")
+        # after the transition, so that the view numbers the attempt (or push) the plan begins
+        self._emit("on_plan", self.view, Plan(obs, self._chosen, done[0].quality, t_c, self._push))
+
+    def _choose_push(self, obs: Observation) -> tuple[ChosenPush | None, float]:
+        """The push rule's choice for `obs` (None: no push would help) and its wall clock."""
+        start = time.perf_counter()
+        push = self.cell.push_rule.choose(obs)
+        chosen = None if push is None else ChosenPush(push, push_target(push, obs))
+        return chosen, time.perf_counter() - start
+
+    def _do_push(self) -> None:
+        """Close the fingers, push, and take the frame the outcome is judged on (the reset that
+        follows opens the fingers and homes)."""
+        world, gripper = self.cell.world, self.cell.gripper
+        force = self.cfg.gripper.force_n or gripper.profile.default_force_n
+        done = self._work("push", (gripper.grip, force), (world.push, self._push.target), (world.capture,),
+                          *self._truth_call())
+        if done is None:
+            return
+        grip, motion, after = done[:3]
+        if motion.collided:
+            outcome = PushOutcome.COLLISION
+        else:
+            outcome = PushOutcome.MOVED if push_moved(self._observation, after, self._push) else PushOutcome.NO_MOVE
+        if outcome is PushOutcome.MOVED:
+            self.memory.clear()   # what failed before may stand elsewhere now
+        self._ending = {"truth": done[3] if len(done) > 3 else None, "after": after}
+        self.machine.send("pushed", duration_s=grip.duration_s + motion.duration_s, outcome=outcome)
 
     def _do_approach(self) -> None:
         world = self.cell.world
@@ -266,6 +304,10 @@ class Runner:
         return ((world.truth,),) if isinstance(world, Oracle) else ()
 
     def _target(self, grasp, obs: Observation) -> ToolTarget:
+        if obs.true_depth is not None and self.cell.policy.needs_scene_truth:
+            # the ceiling's grasp height from the simulator's own depth, as its footprints are exact:
+            # an upper bound does not inherit the sensor's noise and holes (docs/calibration.md)
+            obs = replace(obs, depth=obs.true_depth)
         return tool_target(grasp, obs, self.cfg.cycle.pick_height_m)
 
     def _apply_swaps(self) -> None:
@@ -336,7 +378,8 @@ class Runner:
             m.end_requested if m is not None else None,                        # end_requested
             self.stopping, self._pending_gripper,
             policy.policy.type if policy is not None else None,                # pending_policy
-            cell.cfg)
+            cell.cfg,
+            m.push_number if m is not None else None)                          # push
         self.view = view
         self.commands.publish(view)
         return view
@@ -346,7 +389,15 @@ class Runner:
         structlog.contextvars.bind_contextvars(attempt=view.attempt)
         self._emit("on_transition", view, event, source, target)
         finished = self.machine.take_finished()
-        if finished is not None:
+        if finished is not None and finished.kind == "push":
+            ending, self._ending = self._ending, {}
+            push = PushAttempt(
+                finished.number, view.trial, view.scene_seed, view.cfg.task.objects, view.gripper, view.policy,
+                finished.grasp, finished.outcome, finished.t_c_s, finished.t_e_s, observation=self._observation,
+                after=ending.get("after"), truth=ending.get("truth"), fault=finished.fault)
+            self._emit("on_push", view, push)
+            self._emit("on_summary", view, self.scoreboard.summary(view, done=False, reason=None))
+        elif finished is not None:
             ending, self._ending = self._ending, {}
             attempt = Attempt(
                 finished.number, view.trial, view.scene_seed, view.cfg.task.objects, view.gripper, view.policy,

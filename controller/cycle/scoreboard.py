@@ -17,7 +17,7 @@ from typing import Any
 
 from controller.cycle.listener import CycleListener, CycleView
 from controller.cycle.metrics import Tally, wilson
-from controller.cycle.records import Attempt, trial_summary
+from controller.cycle.records import Attempt, PushAttempt, trial_summary
 
 
 class Scoreboard(CycleListener):
@@ -25,6 +25,7 @@ class Scoreboard(CycleListener):
         self.keep_records = keep_records   # off for long collections: the listeners keep what they need
         self.keep_summaries = keep_summaries   # off for the daemon: its journal keeps them (listeners/journal.py)
         self.trials_done = 0
+        self.trials_bin_clear = 0                          # trials that ended with the bin empty
         self.records: list[dict[str, Any]] = []
         self.summaries: list[dict[str, Any]] = []          # each trial's final summary
         self.trial_objects: list[tuple[int, int]] = []     # (placed, removed) of each trial, beside summaries
@@ -39,6 +40,11 @@ class Scoreboard(CycleListener):
     def attempts(self) -> int:
         """Attempts finished in the run so far (kept or not)."""
         return self.run_tally.n
+
+    @property
+    def pushes(self) -> int:
+        """Pushes finished in the run so far."""
+        return self.run_tally.pushes
 
     # ------------------------------------------------------------ fed by the runner
     def on_trial_start(self, view: CycleView) -> None:
@@ -60,9 +66,16 @@ class Scoreboard(CycleListener):
         self.trial_tally.add(attempt)
         self.run_tally.add(attempt)
 
+    def on_push(self, view: CycleView, push: PushAttempt) -> None:
+        if self.keep_records:
+            self.records.append(push.json)
+        self.trial_tally.add(push)
+        self.run_tally.add(push)
+
     def on_summary(self, view: CycleView, summary: dict[str, Any]) -> None:
         if summary["done"]:
             self.trials_done += 1
+            self.trials_bin_clear += summary.get("reason") == "bin_clear"
             if not self.keep_summaries:
                 return
             self.summaries.append(summary)
@@ -80,6 +93,9 @@ class Scoreboard(CycleListener):
     def totals(self) -> dict[str, Any]:
         out = self.run_tally.totals(placed=self.objects_placed, removed=self.objects_removed)
         out["trials"] = self.trials_done
+        out["trials_bin_clear"] = self.trials_bin_clear
+        out["bin_clear_rate"] = self.trials_bin_clear / self.trials_done if self.trials_done else 0.0
+        out["bin_clear_rate_ci95"] = list(wilson(self.trials_bin_clear, self.trials_done))
         return out
 
     @property

@@ -68,7 +68,7 @@ class Programme:
         return cfg
 
     def policy_sets(self, policy: str, model: str | None, sets: tuple[str, ...] = ()) -> list[str]:
-        out = [f"policy.type={policy}"]
+        out = [f"policy.type={policy}", "policy.push=false"]   # the paper's cell had no push
         if model:
             # one torch thread: the physics of the same process needs the other core (OpenMP threads spin);
             # min_score off: the paper's protocol attempts the best grasp whatever its score (the shipped

@@ -27,9 +27,10 @@ def derive_seed(base: int, session: int, rank: int, restart: int) -> int:
 
 
 def cell_config(cfg: Config, *, seed: int, cell_id: str | None = None) -> Config:
-    """`cfg` with the cell's seed (and the policy's own seed, when it has one) set from `seed`."""
+    """`cfg` with the cell's seed (and the policy's own seed, when it has one) set from `seed`, and no
+    pushes: a collection records grasps (what a push does is no grasp label)."""
     cell = cfg.cell.model_copy(update={"seed": seed, **({"id": cell_id} if cell_id else {})})
-    policy = cfg.policy
+    policy = cfg.policy.model_copy(update={"push": False})
     if getattr(policy, "seed", None) is not None:
         policy = policy.model_copy(update={"seed": derive_seed(policy.seed, seed, 0, 0)})
     return cfg.replace(cell=cell, policy=policy)

@@ -50,7 +50,7 @@ def eval_single(cfg: Config, *, out: str | Path, seeds: list[int] | None = None,
     # leaves nothing behind: not the object where the last grasp pushed it, nor the failure memory
     # that would forbid a deterministic policy its one grasp and end the trial with attempts owed.
     base = cfg.derive({"task": {"num_objects": 1, "trials": n, "attempts": 1, "place": "back"},
-                        "cycle": {"consecutive_failures_limit": 1}})
+                        "cycle": {"consecutive_failures_limit": 1}, "policy": {"push": False}})   # Table I: grasps
     names = single_objects(base)
     log.info("eval single", objects=cfg.task.objects, count=len(names), attempts_per_object=n, seeds=seeds,
              resolved=base.to_dict())

@@ -142,7 +142,9 @@ class Learning:
         return self.out / "models" / f"round-{k}"
 
     def config(self, changes: dict[str, dict[str, Any]], step: str) -> Config:
-        cfg = self.cfg.derive({"bus": {"enabled": False}, **changes}, source=f"learn step {step}")
+        # grasps only: the loop learns and judges grasps (a push is no grasp label)
+        policy = {"push": False, **changes.get("policy", {})}
+        cfg = self.cfg.derive({"bus": {"enabled": False}, **changes, "policy": policy}, source=f"learn step {step}")
         path = self.out / "configs" / f"{step}.toml"
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(cfg.to_toml(), encoding="utf-8")

@@ -29,7 +29,7 @@ from controller.bus import messages as msgs
 from controller.bus.session import BusSession, Publisher, json_encoding, keys
 from controller.cycle.commands import CommandDesk, CommandQueue
 from controller.cycle.listener import CycleListener, CycleView
-from controller.cycle.records import Attempt
+from controller.cycle.records import Attempt, PushAttempt
 
 log = structlog.get_logger("graspcell.bus")
 
@@ -83,9 +83,11 @@ class BusPublisher(CycleListener):
     def on_transition(self, view: CycleView, event: str, source: str, target: str) -> None:
         self._publish_state(view, event=event, prev=source, state=target)
 
-    def on_attempt(self, view: CycleView, attempt: Attempt) -> None:
+    def on_attempt(self, view: CycleView, attempt: Attempt | PushAttempt) -> None:
         key = keys.attempt(self.cell)
         self._put(key, msgs.attempt_message(self.cell, self.seq.next(key), attempt.json), msgs.ATTEMPT)
+
+    on_push = on_attempt   # the same key: a push is an attempt record with kind "push"
 
     def on_summary(self, view: CycleView, summary: dict[str, Any]) -> None:
         key = keys.summary(self.cell)
@@ -95,7 +97,7 @@ class BusPublisher(CycleListener):
         key = keys.state(self.cell)
         message = msgs.state_message(
             self.cell, self.seq.next(key), state=state, prev=prev, event=event,
-            attempt=view.attempt, gripper=view.gripper, policy=view.policy,
+            attempt=view.attempt, push=view.push, gripper=view.gripper, policy=view.policy,
             trial=view.trial, objects_left=view.objects_left, pending=view.pending)
         self._put(key, message, msgs.STATE)
 

@@ -27,7 +27,7 @@ from controller.listeners import images
 from controller.bus import messages as msgs
 from controller.bus.session import BusSession, Publisher, keys
 from controller.cycle.listener import CycleListener, CycleView
-from controller.cycle.records import Attempt, ChosenGrasp, Plan
+from controller.cycle.records import Attempt, ChosenGrasp, ChosenPush, Plan
 
 log = structlog.get_logger("graspcell.frames")
 
@@ -119,7 +119,8 @@ class FramePublisher(CycleListener):
 
     def on_plan(self, view: CycleView, plan: Plan) -> None:
         self._observation = plan.observation
-        self._offer_frame(view, "planned" if plan.chosen is not None else "no_grasp", plan.chosen, plan.quality)
+        event = "planned" if plan.chosen is not None else "push_planned" if plan.push is not None else "no_grasp"
+        self._offer_frame(view, event, plan.chosen, plan.quality, plan.push)
 
     def on_attempt(self, view: CycleView, attempt: Attempt) -> None:
         if attempt.views is None or keys.verify_views(self.cell) not in self._pubs or not self._due("verify"):
@@ -129,7 +130,8 @@ class FramePublisher(CycleListener):
                 "event": "verified_ok" if attempt.success else "verified_empty", "success": attempt.success}
         self._offer(lambda: self._put_verify(before, after, meta))
 
-    def _offer_frame(self, view: CycleView, event: str, chosen: ChosenGrasp | None, quality) -> None:
+    def _offer_frame(self, view: CycleView, event: str, chosen: ChosenGrasp | None, quality,
+                     push: ChosenPush | None = None) -> None:
         obs = self._observation
         if obs is None or not self._pubs or not self._due("frame"):
             return
@@ -140,7 +142,8 @@ class FramePublisher(CycleListener):
                 "frame_id": obs.frame_id, "gripper": view.gripper, "policy": view.policy,
                 "source_width": obs.width, "source_height": obs.height,
                 "bin_region": list(obs.bin_region) if obs.bin_region else None,
-                "grasp": _grasp(chosen, obs.open_span_px)}
+                "grasp": _grasp(chosen, obs.open_span_px), "push": _push(push, obs),
+                "push_number": view.push if push is not None else None}
         self._offer(lambda: self._put_frame(rgb, meta, quality, depth))
 
     def _due(self, kind: str) -> bool:
@@ -205,6 +208,16 @@ class FramePublisher(CycleListener):
             self.published += 1
         except zenoh.ZError:   # the session is closing
             self.errors += 1
+
+
+def _push(chosen: ChosenPush | None, obs) -> dict[str, Any] | None:
+    """The planned push in the captured frame's pixels: its start, direction and length (to draw an arrow)."""
+    if chosen is None:
+        return None
+    p, cam = chosen.push, obs.camera
+    length_px = cam.metres_to_pixels(p.length_m, max(float(cam.pose[2, 3]) - chosen.target.z_m, 0.1))
+    return {"u_px": round(p.u, 2), "v_px": round(p.v, 2), "angle_rad": round(p.angle, 5),
+            "length_m": round(p.length_m, 4), "length_px": round(length_px, 2), "reason": p.reason}
 
 
 def _grasp(chosen: ChosenGrasp | None, open_span_px: float | None) -> dict[str, Any] | None:

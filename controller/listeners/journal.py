@@ -35,7 +35,7 @@ import structlog
 
 from adapters.core.errors import BadInput, RunFailure
 from controller.cycle.listener import CycleListener, CycleView
-from controller.cycle.records import Attempt
+from controller.cycle.records import Attempt, PushAttempt
 from controller.listeners.results import jsonable
 
 log = structlog.get_logger("graspcell.run")
@@ -66,6 +66,10 @@ class AttemptJournal(CycleListener):
 
     def on_attempt(self, view: CycleView, attempt: Attempt) -> None:
         _append(self._file, self.path, attempt.json, f"attempt {attempt.number}", self.lines)
+        self.lines += 1
+
+    def on_push(self, view: CycleView, push: PushAttempt) -> None:
+        _append(self._file, self.path, push.json, f"push {push.number}", self.lines)
         self.lines += 1
 
     def on_summary(self, view: CycleView, summary: dict[str, Any]) -> None:

@@ -20,6 +20,10 @@ class LogListener(CycleListener):
         log.info("attempt", outcome=attempt.outcome.value, t_c_s=round(attempt.t_c_s, 4),
                  t_e_s=round(attempt.t_e_s, 3), gripper=attempt.gripper)
 
+    def on_push(self, view, push) -> None:
+        log.info("push", outcome=push.outcome.value, reason=push.push.push.reason if push.push else None,
+                 t_e_s=round(push.t_e_s, 3), gripper=push.gripper)
+
     def on_summary(self, view, summary) -> None:
         if summary["done"]:
             log.info("trial end", reason=summary["reason"], attempts=summary["attempts"],

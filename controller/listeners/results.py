@@ -177,13 +177,18 @@ def summary_table(totals: dict[str, Any], title: str = "graspcell run") -> str:
         ("success rate (95% Wilson)", format_pct(totals["success_rate"], totals["success_rate_ci95"])),
         ("mean t_c", f"{totals['mean_t_c_s'] * 1000:.2f} ms"),
         ("mean t_e", f"{totals['mean_t_e_s']:.2f} s"),
-        ("MPPH", f"{totals['mpph']:.1f}"),
+        ("MPPH (pushes' time included)" if totals.get("pushes") else "MPPH", f"{totals['mpph']:.1f}"),
     ]
     if "declutter_rate" in totals:
         rows.append(("declutter rate", f"{100 * totals['declutter_rate']:.1f}% "
                                        f"({totals['objects_removed']}/{totals['objects_placed']})"))
+    if totals.get("trials"):
+        rows.append(("trials ending bin_clear", f"{totals.get('trials_bin_clear', 0)}/{totals['trials']}"))
     if totals.get("outcomes"):
         rows.append(("outcomes", ", ".join(f"{k} {v}" for k, v in sorted(totals["outcomes"].items()))))
+    if totals.get("pushes"):
+        rows.append(("pushes", f"{totals['pushes']} (" + ", ".join(
+            f"{k} {v}" for k, v in sorted(totals.get("push_outcomes", {}).items())) + ")"))
     width = max(len(r[0]) for r in rows)
     lines = [f"### {title}", "", f"| {'figure'.ljust(width)} | value |", f"|{'-' * (width + 2)}|-------|"]
     lines += [f"| {name.ljust(width)} | {value} |" for name, value in rows]
