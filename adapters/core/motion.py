@@ -42,3 +42,11 @@ def trapezoid(distance: float, v_max: float, a_max: float, dt: float) -> list[fl
         out.append(math.copysign(s, distance))
     out[-1] = distance
     return out
+
+
+def push_jaw_yaw(direction_rad: float) -> float:
+    """The jaws' closing direction, in [0, pi), for a push along the table direction `direction_rad`:
+    across it, so that the closed fingers meet what they push with their side edges. A soft finger
+    bends about the axis across its jaw, which then lies along the push: it meets the push stiff, not
+    folding (its springs take the load only along the closing direction)."""
+    return (direction_rad + math.pi / 2) % math.pi

@@ -73,6 +73,16 @@ class PybulletWorldConfig(AdapterConfig):
     """Tool acceleration limit (the UR5's default for linear moves is 1.2 m/s^2)."""
     descent_speed_m_s: float = Field(default=0.2, gt=0, le=0.5)
     """Speed of the guarded descent (the stepped part of the approach)."""
+    push_speed_m_s: float = Field(default=0.05, gt=0, le=0.25)
+    """Speed of the straight push with the closed fingers (stepped through physics): the real cell's
+    guarded-move speed (`[world.arm] push_speed_m_s`, its descent speed, at which the force guard
+    read every RTDE cycle stops the arm within a few mm); VPG (Zeng et al. 2018) ran its 10 cm pushes
+    at a tenth of its arm's joint speed, a few cm/s at the tool."""
+    push_force_limit_n: float = Field(default=40.0, gt=0, le=500)
+    """Horizontal contact force on the tool during the push that stops it (the push is force-limited,
+    not the emergency stop): the real cell's `[world.arm] force_guard_n` (40 N), which its guarded
+    moves, the push's included, stop at, far below the UR5's 150 N protective stop; sliding a 1 kg
+    object at friction 0.8 takes 8 N, a bin wall passes it within a step or two."""
     lift_m: float = Field(default=0.10, gt=0, le=0.5)
     """Lift above the grasp before the (closed-form) return home (the paper lifts 0.1 m)."""
     stepped_lift_m: float = Field(default=0.05, gt=0, le=0.5)

@@ -136,18 +136,34 @@ class Scene:
         bounding box stays that clear of the disc the open fingers sweep cannot be moved by them,
         and the solver then skips them (a resting pile costs most of a step). `thaw` undoes it
         before anything settles."""
+        self.freeze_far_from_segment((x_m, y_m), (x_m, y_m), reach_m)
+
+    def freeze_far_from_segment(self, a: tuple[float, float], b: tuple[float, float], reach_m: float) -> None:
+        """As `freeze_far_from` for a tool that travels from `a` to `b` on the table (a push): the
+        objects whose bounding box stays `reach_m` clear of every point of the segment are made static."""
         c = self.client
         for body in self.objects:
-            if not self.in_bin(body):   # e.g. a toy wedged in the open fingers at home: it must fall
+            if not self.in_bin(body) or body in self._frozen:   # e.g. a toy wedged in the open fingers at home: it must fall
                 continue
             (x0, y0, _), (x1, y1, _) = p.getAABB(body, physicsClientId=c)
-            dx = max(x0 - x_m, 0.0, x_m - x1)
-            dy = max(y0 - y_m, 0.0, y_m - y1)
-            if math.hypot(dx, dy) > reach_m:
+            if _segment_to_box(a, b, (x0, y0, x1, y1)) > reach_m:
                 info = p.getDynamicsInfo(body, -1, physicsClientId=c)
                 self._frozen[body] = (info[0], info[2])
                 p.changeDynamics(body, -1, mass=0.0, physicsClientId=c)
                 p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=c)
+
+    def largest_extent(self) -> float:
+        """The longest horizontal diagonal of an object's bounding box in the bin, metres (0 when empty):
+        how far beyond the tool an object it pushes can reach a neighbour."""
+        out = 0.0
+        for body in self.objects:
+            (x0, y0, _), (x1, y1, _) = p.getAABB(body, physicsClientId=self.client)
+            out = max(out, math.hypot(x1 - x0, y1 - y0))
+        return out
+
+    def planar(self) -> dict[int, tuple[float, float]]:
+        """Every object's (x, y) on the table now."""
+        return {b: tuple(p.getBasePositionAndOrientation(b, physicsClientId=self.client)[0][:2]) for b in self.objects}
 
     def thaw(self) -> None:
         for body, (mass, inertia) in self._frozen.items():
@@ -213,3 +229,17 @@ class Scene:
     def poses(self) -> list[tuple[float, ...]]:
         return [tuple(round(v, 6) for v in p.getBasePositionAndOrientation(b, physicsClientId=self.client)[0])
                 for b in sorted(self.objects)]
+
+
+def _segment_to_box(a, b, box) -> float:
+    """Least planar distance from the segment a-b to the axis-aligned box (x0, y0, x1, y1): sampled
+    along the segment every 5 mm (the box distance of a point is exact; a few mm is far below the
+    margins it is compared with)."""
+    x0, y0, x1, y1 = box
+    n = max(1, int(math.ceil(math.dist(a, b) / 0.005)))
+    best = math.inf
+    for i in range(n + 1):
+        f = i / n
+        x, y = a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])
+        best = min(best, math.hypot(max(x0 - x, 0.0, x - x1), max(y0 - y, 0.0, y - y1)))
+    return best

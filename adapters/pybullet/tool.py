@@ -22,9 +22,9 @@ import pybullet as p
 
 from adapters.base import Gripper
 from adapters.core.errors import AdapterError
-from adapters.core.values import Motion, ToolTarget
+from adapters.core.values import Motion, PushTarget, ToolTarget
 from adapters.pybullet import bodies
-from adapters.core.motion import move_time, trapezoid
+from adapters.core.motion import move_time, push_jaw_yaw, trapezoid
 from adapters.pybullet.scene import Scene
 
 HOME_XY = (0.0, -0.42)            # beside the pick bin and the table, out of the camera's view
@@ -32,6 +32,10 @@ PARK = ((3.0, 3.0, 2.0), (0, 0, 0, 1))  # where unmounted grippers wait
 TOOL_MAX_FORCE_N = 400.0           # the arm's constraint on the flange
 FREEZE_MARGIN_M = 0.02            # objects this far beyond the open fingers' reach are static during an attempt
 START_ABOVE_M = 0.015              # the stepped descent starts this far above what the fingers meet
+TRAIL_STEPS = 6                    # the constraint-driven base trails its target by a few steps
+PUSH_SETTLE_S = 0.6                # after a push, what it moved is stepped until it moves slower than
+PUSH_STILL_M_S = 0.03              # ... this (as after a put-back: at a few cm/s the next frame is as good)
+MOVED_M = 0.005                    # a push's truth lists the objects it moved at least this far
 
 
 class Tool:
@@ -120,14 +124,18 @@ class Tool:
     def _miss(self, target: ToolTarget) -> tuple[ToolTarget, tuple[float, float, float, float]]:
         """The arm's execution error: where it actually sends the tool for `target`, and the error
         (x, y, yaw, depth) it drew."""
-        w = self.wcfg
-        error = (self._rng.gauss(0, w.execution_error_m), self._rng.gauss(0, w.execution_error_m),
-                 self._rng.gauss(0, w.execution_error_rad), self._rng.gauss(0, w.depth_error_m))
+        error = self._draw_error()
         if target.at_height:   # a fixed pick height: no camera depth in it, and the arm's own z is exact
             error = error[:3] + (0.0,)
         target = ToolTarget(target.x_m + error[0], target.y_m + error[1], target.z_m + error[3],
                             (target.yaw_rad + error[2]) % math.pi, target.at_height)
         return target, error
+
+    def _draw_error(self) -> tuple[float, float, float, float]:
+        """One draw of the arm's execution error (x, y, yaw, depth) from the tool's seeded stream."""
+        w = self.wcfg
+        return (self._rng.gauss(0, w.execution_error_m), self._rng.gauss(0, w.execution_error_m),
+                self._rng.gauss(0, w.execution_error_rad), self._rng.gauss(0, w.depth_error_m))
 
     def approach(self, target: ToolTarget) -> tuple[Motion, dict[str, Any]]:
         """Free space to above the (missed) target, then the guarded descent; returns the motion and
@@ -141,7 +149,8 @@ class Tool:
         self.carried = []
         self.error = [round(e, 5) for e in error]
         # free space down to just above the highest thing under the open fingers
-        start_z = max(tip_z, min(above[2], self._highest_under(target) + START_ABOVE_M))
+        half = self.gripper.profile.stroke_m / 2 + self.gripper.geom.thickness
+        start_z = max(tip_z, min(above[2], self._highest_under(target.x_m, target.y_m, target.yaw_rad, half) + START_ABOVE_M))
         self.gripper.reset()
         self.scene.freeze_far_from(target.x_m, target.y_m, self._reach())
         self.teleport((above[0], above[1], start_z), target.yaw_rad)
@@ -160,26 +169,148 @@ class Tool:
                 return Motion(t, collided=True, peak_force_n=peak), truth
             if z <= tip_z:
                 break
-        for _ in range(6):   # the constraint-driven base trails its target by a few steps
+        for _ in range(TRAIL_STEPS):   # the constraint-driven base trails its target by a few steps
             self.step(1)
             t += w.time_step_s
             peak = max(peak, self._tool_force())
         return Motion(t, collided=False, peak_force_n=peak), {}
 
+    def push(self, target: PushTarget) -> tuple[Motion, dict[str, Any]]:
+        """A straight push with the fingers as they are (the cycle closed them): the free move to
+        above the (missed) start, the guarded descent to the push height, the stepped push along the
+        (missed) direction under the horizontal force guard, the free rise and the move home, the
+        fingers kept as they are. The jaws close across the push (push_jaw_yaw). Returns the motion
+        and its ground truth: what moved and how far, what left the bin, where the tool stopped."""
+        w, scene = self.wcfg, self.scene
+        scene.thaw()
+        # the arm's execution error on the start and the direction; the push height is a commanded
+        # z (no camera depth in it, and the arm's own z is exact), as a fixed pick height is
+        ex, ey, eyaw, _ = self._draw_error()
+        self.error = [round(ex, 5), round(ey, 5), round(eyaw, 5), 0.0]
+        self.carried = []
+        x, y = target.x_m + ex, target.y_m + ey
+        direction = (target.yaw_rad + eyaw) % (2 * math.pi)
+        c, s = math.cos(direction), math.sin(direction)
+        jaw = push_jaw_yaw(direction)
+        z = max(target.z_m, w.floor_clearance_m)
+        length = max(0.0, target.length_m)
+        end = (x + length * c, y + length * s)
+        before = scene.planar()
+        inside_before = {b for b in before if scene.in_bin(b)}
+        left_before = len(scene.left_workspace)
+        above = (x, y, max(z + 0.10, scene.wall_h + 0.10))
+        t = self._free_move(above)
+        # free space down to just above the highest thing under the fingers as they are
+        start_z = max(z, min(above[2], self._highest_under(x, y, jaw, self._span_along() / 2) + START_ABOVE_M))
+        # nothing the push may move is frozen: the corridor the fingers sweep, widened by the largest
+        # object (what they push can move a neighbour that far beside them)
+        scene.freeze_far_from_segment((x, y), end, self._closed_reach() + scene.largest_extent() + FREEZE_MARGIN_M)
+        self.teleport((x, y, start_z), jaw)
+        t += move_time(above, self.pos, w.descent_speed_m_s, w.tool_accel_m_s2)
+        dt = w.time_step_s
+        stopped_by, stop_force, peak, pushed = None, 0.0, 0.0, 0.0
+        zz = start_z
+        while True:   # the guarded descent, as the approach's
+            zz = max(z, zz - w.descent_speed_m_s * dt)
+            self.drive((x, y, zz))
+            self.step(1)
+            t += dt
+            force = self._tool_force()
+            peak = max(peak, force)
+            if force > w.collision_force_n:
+                stopped_by, stop_force = "descent", force
+                break
+            if zz <= z:
+                break
+        if stopped_by is None:
+            for _ in range(TRAIL_STEPS):
+                self.step(1)
+                t += dt
+            # the straight push, stepped at the push speed under the arm's acceleration limit
+            for along in trapezoid(length, w.push_speed_m_s, w.tool_accel_m_s2, dt) if length > 0 else []:
+                self.drive((x + along * c, y + along * s, z))
+                self.step(1)
+                t += dt
+                force = self._push_force()
+                peak = max(peak, force)
+                if force > w.push_force_limit_n:
+                    stopped_by, stop_force = "push", force
+                    break
+                pushed = along
+            else:
+                for _ in range(TRAIL_STEPS):
+                    self.step(1)
+                    t += dt
+        stopped_at = self._tip_now()
+        # up out of the corridor (free space), then what moved comes to rest while the arm goes home
+        up = (self.pos[0], self.pos[1], above[2])
+        t += self._free_move(up)
+        self.teleport(up, jaw)
+        scene.thaw()
+        scene.settle(PUSH_SETTLE_S, still_m_s=PUSH_STILL_M_S)
+        home = self.home_tip()
+        t += self._free_move(home)
+        self.teleport(home, 0.0)
+        scene.sweep(self.held)
+        names = scene.objects
+        after = scene.planar()
+        moved = [{"name": names[b].name, "moved_m": round(math.dist(xy, after[b]), 4)}
+                 for b, xy in before.items() if b in after and math.dist(xy, after[b]) >= MOVED_M]
+        left = scene.left_workspace[left_before:]
+        # what left the workspace was swept out of the scene; what rests outside the bin's floor
+        # still (on a wall's rim) has left the pick bin too
+        outside = [names[b].name for b in after if b in inside_before and not scene.in_bin(b)]
+        truth = {"push": True, "holding": False, "execution_error": self.error,
+                 "start": [round(x, 4), round(y, 4), round(z, 4)], "direction_rad": round(direction, 5),
+                 "length_m": round(length, 4), "pushed_m": round(pushed, 4), "stopped_by": stopped_by,
+                 "stopped_at": [round(v, 4) for v in stopped_at], "moved": moved, "left_bin": list(left),
+                 "left_pick_bin": bool(left) or bool(outside)}
+        if stopped_by is not None:
+            truth["collision_force_n"] = round(stop_force, 2)
+        return Motion(t, collided=stopped_by is not None, peak_force_n=peak), truth
+
+    def _span_along(self) -> float:
+        """Outer extent of the fingers as they are along the closing direction (the opening the
+        jaws report plus a finger's thickness on each side)."""
+        return self.gripper.width() + 2 * self.gripper.geom.thickness
+
+    def _span_across(self) -> float:
+        """Extent of the fingers across the closing direction (all the fingers of a side)."""
+        g = self.gripper.geom
+        return max(g.finger_offsets) - min(g.finger_offsets) + g.finger_width
+
+    def _closed_reach(self) -> float:
+        """Half the diagonal of the fingers' footprint as they are: what they can touch from their centre."""
+        return 0.5 * math.hypot(self._span_along(), self._span_across())
+
+    def _tip_now(self) -> tuple[float, float, float]:
+        """Where the fingertips are (the palm's actual pose: the constraint trails its target)."""
+        pos, _ = p.getBasePositionAndOrientation(self.gripper.body, physicsClientId=self.client)
+        return (pos[0], pos[1], pos[2] - self.gripper.finger_len)
+
+    def _push_force(self) -> float:
+        """Horizontal resultant of the contact forces on the tool (what the arm's force sensor feels
+        against a push): an object's resistance, a bin wall's."""
+        fx = fy = 0.0
+        for pt in p.getContactPoints(bodyA=self.gripper.body, physicsClientId=self.client):
+            fx += pt[9] * pt[7][0]
+            fy += pt[9] * pt[7][1]
+        return math.hypot(fx, fy)
+
     def _reach(self) -> float:
         """How far from the grasp point the open fingers can move anything, plus FREEZE_MARGIN_M."""
         return self.gripper.profile.stroke_m / 2 + self.gripper.geom.thickness + FREEZE_MARGIN_M
 
-    def _highest_under(self, target: ToolTarget) -> float:
-        """Top of what lies under the open fingers' footprint (ray tests: free space needs no physics)."""
+    def _highest_under(self, x0: float, y0: float, yaw: float, half: float) -> float:
+        """Top of what lies under the fingers' footprint, `half` either side of (x0, y0) along the
+        closing direction `yaw` (ray tests: free space needs no physics)."""
         g = self.gripper
-        half = g.profile.stroke_m / 2 + g.geom.thickness
         across = g.profile.finger_width_m / 2 + 0.005
-        c, s = math.cos(target.yaw_rad), math.sin(target.yaw_rad)
+        c, s = math.cos(yaw), math.sin(yaw)
         starts, ends = [], []
         for a in np.linspace(-half, half, 9):
             for b in (-across, 0.0, across):
-                x, y = target.x_m + a * c - b * s, target.y_m + a * s + b * c
+                x, y = x0 + a * c - b * s, y0 + a * s + b * c
                 starts.append((x, y, 0.6))
                 ends.append((x, y, -0.01))
         hits = p.rayTestBatch(starts, ends, physicsClientId=self.client)

@@ -18,10 +18,10 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
-from adapters.base import Gripper, NamedObjects, SceneOracle, World
+from adapters.base import Gripper, NamedObjects, Pusher, SceneOracle, World
 from adapters.core.camera import CameraModel, Intrinsics, overhead_pose
 from adapters.core.config import CellContext
-from adapters.core.values import Motion, ObjectTruth, Observation, ToolTarget
+from adapters.core.values import Motion, ObjectTruth, Observation, PushTarget, ToolTarget
 from adapters.pybullet.config import PybulletWorldConfig
 from adapters.pybullet.objects import ObjectSpec, resolve_set, set_members
 from adapters.pybullet.render import Renderer
@@ -33,7 +33,7 @@ WALL_CLEARANCE_M = 0.015          # least kept between an open finger and a bin 
 WALL_CLEARANCE_SIGMAS = 1.5       # ... or this many standard deviations of the arm's position error
 
 
-class PybulletWorld(World, SceneOracle, NamedObjects):
+class PybulletWorld(World, SceneOracle, NamedObjects, Pusher):
     backend = "pybullet"
 
     def __init__(self, cfg: PybulletWorldConfig, context: CellContext):
@@ -151,6 +151,13 @@ class PybulletWorld(World, SceneOracle, NamedObjects):
 
     def lift(self) -> Motion:
         motion, self._truth = self.tool.lift()
+        return motion
+
+    def push(self, target: PushTarget) -> Motion:
+        """The straight push with the fingers as the cycle left them (closed), force-guarded; its
+        ground truth (what moved, how far, what left the bin, where it stopped) is `truth()`'s."""
+        self._truth = {}
+        motion, self._truth = self.tool.push(target)
         return motion
 
     def release_held(self) -> None:
