@@ -9,8 +9,19 @@ cycled; an entry is an outcome, optionally with the state whose call it affects:
 `timeout[:state]` blocks that state's call for `hang_s` (default state: approach), `error[:state]`
 raises in it (default: close); the fault happens once per entry, and until it does the cycle goes as
 for `success` (as for `empty` when the fault is in reset, so that the cycle passes through reset).
-The scripted gripper answers as `rg6`, `omni2` or `omni4`.
+The scripted gripper answers as `rg6`, `omni2` or `omni4`; fingers closed at home (the close
+before a push: no approach since the frame) hold nothing and meet no scripted close fault.
 Motions report the configured durations without waiting, unless `real_time` is set.
+
+The world is a `Pusher`. Its `push_script` is consumed one entry per push and cycled, as the
+grasp script is per cycle:
+
+    push_script = ["moved", "no_move", "collision", "timeout", "error"]
+
+`moved` changes what the camera sees along the pushed corridor (every frame after it shows the
+change: the next `capture()`'s colour differs by far more than 30 grey levels there; the frame has no
+depth), `no_move` changes nothing, `collision` reports the push stopped by force and changes nothing,
+`timeout[:push]` blocks the push call for `hang_s`, `error[:push]` raises in it.
 """
 
 from __future__ import annotations
@@ -21,9 +32,9 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, field_validator
 
-from adapters.core.values import Grip, Motion, Observation, Outcome, ToolTarget
+from adapters.core.values import Grip, Motion, Observation, Outcome, PushOutcome, PushTarget, ToolTarget
 
-from adapters.base import Gripper, NamedObjects, Oracle, World
+from adapters.base import Gripper, NamedObjects, Oracle, Pusher, World
 from adapters.core.camera import CameraModel, Intrinsics, overhead_pose
 from adapters.core.config import AdapterConfig, CellContext
 from adapters.core.profiles import PROFILES, check_finger_config
@@ -34,6 +45,10 @@ FAULT_STATES = ("observe", "approach", "close", "lift", "verify", "place", "rese
 #: the shipped object sets (as the pybullet world's catalogue names them) and their sizes; the scripted world names their objects `<set>:object<k>`
 SCRIPTED_SETS = {"toys": 25, "ycb_l1": 8, "ycb_l2": 8}
 _DEFAULT_FAULT_STATE = {"timeout": "approach", "error": "close"}
+#: half the width of the band of the frame a `moved` push changes, either side of the pushed segment,
+#: on the table: wider than any finger configuration's closed fingers (omni4's 65 mm across)
+PUSH_BAND_M = 0.05
+PUSH_BAND_MIN_PX = 3
 
 
 class ScriptedFault(Exception):
@@ -56,6 +71,10 @@ class ScriptedWorldConfig(AdapterConfig):
     """Reported duration of the place, seconds."""
     home_s: float = Field(default=2.0, ge=0)
     """Reported duration of the way home, seconds."""
+    push_script: list[str] = ["moved"]
+    """Push results, one per push, cycled: moved, no_move, collision, timeout[:push], error[:push]."""
+    push_s: float = Field(default=6.0, ge=0)
+    """Reported duration of a push (home to above the start, the descent, the push, home), seconds."""
     real_time: bool = False
     """Wait the reported durations (demos); off: return at once."""
     frame_px: int = Field(default=96, ge=48, le=512)
@@ -68,6 +87,15 @@ class ScriptedWorldConfig(AdapterConfig):
             raise ValueError("must list at least one outcome")
         for entry in script:
             parse_entry(entry)
+        return script
+
+    @field_validator("push_script")
+    @classmethod
+    def _known_push_entries(cls, script: list[str]) -> list[str]:
+        if not script:
+            raise ValueError("must list at least one push result")
+        for entry in script:
+            parse_push_entry(entry)
         return script
 
 
@@ -87,7 +115,19 @@ def parse_entry(entry: str) -> tuple[Outcome, str | None]:
     return outcome, None
 
 
-class ScriptedWorld(World, Oracle, NamedObjects):
+def parse_push_entry(entry: str) -> PushOutcome:
+    """A push script's entry: moved, no_move, collision, timeout[:push] or error[:push]."""
+    name, _, state = entry.partition(":")
+    try:
+        outcome = PushOutcome(name)
+    except ValueError:
+        raise ValueError(f"'{entry}': push results are {', '.join(o.value for o in PushOutcome)}") from None
+    if state and (outcome not in (PushOutcome.TIMEOUT, PushOutcome.ERROR) or state != "push"):
+        raise ValueError(f"'{entry}': only timeout and error take a state, and a push's is push")
+    return outcome
+
+
+class ScriptedWorld(World, Oracle, NamedObjects, Pusher):
     backend = "scripted"
 
     def __init__(self, cfg: ScriptedWorldConfig, context: CellContext):
@@ -109,6 +149,10 @@ class ScriptedWorld(World, Oracle, NamedObjects):
         self._held_frame = self._empty_frame.copy()
         self._held_frame[side // 4: 3 * side // 4, side // 4: 3 * side // 4] = 40
         self._rgb = np.full((side, side, 3), 255, np.uint8)
+        self._push_entries = [parse_push_entry(e) for e in self.cfg.push_script]
+        self._push_next = 0
+        self._pushed: PushOutcome | None = None   # the last push's scripted result, until the next approach
+        self._approached = False                  # an approach since the last frame (else a close is at home)
 
     # --- the script
     @property
@@ -149,6 +193,7 @@ class ScriptedWorld(World, Oracle, NamedObjects):
         self._next += 1
         self._fault_done = False
         self._lifted = False
+        self._approached = False
         self._fault_here("observe")
         self._frame += 1
         # no depth: the scripted frame draws no objects, and a flat depth image would tell a policy
@@ -167,6 +212,8 @@ class ScriptedWorld(World, Oracle, NamedObjects):
         self.gripper = gripper
 
     def approach(self, target: ToolTarget) -> Motion:
+        self._approached = True
+        self._pushed = None
         self._fault_here("approach")
         return self._motion(self.cfg.approach_s, collided=self.outcome is Outcome.COLLISION)
 
@@ -188,8 +235,44 @@ class ScriptedWorld(World, Oracle, NamedObjects):
         self._fault_here("reset")
         return self._motion(self.cfg.home_s)
 
+    def push(self, target: PushTarget) -> Motion:
+        """The next push script entry: `moved` changes the frame along the pushed corridor."""
+        outcome = self._push_entries[self._push_next % len(self._push_entries)]
+        self._push_next += 1
+        self._pushed = outcome
+        if outcome is PushOutcome.ERROR:
+            raise ScriptedFault("scripted error in push")
+        if outcome is PushOutcome.TIMEOUT:
+            time.sleep(self.cfg.hang_s)
+            return self._motion(self.cfg.push_s)
+        if outcome is PushOutcome.MOVED:
+            self._rgb = self._pushed_frame(target)
+        return self._motion(self.cfg.push_s, collided=outcome is PushOutcome.COLLISION)
+
+    def _pushed_frame(self, target: PushTarget) -> np.ndarray:
+        """A new colour frame: the current one with every pixel within PUSH_BAND_M (on the table) of
+        the pushed segment turned from light to dark or dark to light (by 140 grey levels or more),
+        so that a comparison of the frames before and after the push sees the whole corridor change.
+        A new array: frames already handed out keep what they showed."""
+        cam = self.camera
+        (u0, v0, d0), (u1, v1, _) = cam.table_to_pixel(target.x_m, target.y_m, 0.0), cam.table_to_pixel(*target.end, 0.0)
+        radius = max(PUSH_BAND_MIN_PX, cam.metres_to_pixels(PUSH_BAND_M, d0))
+        side = self.cfg.frame_px
+        v, u = np.mgrid[0:side, 0:side].astype(float)
+        du, dv = u1 - u0, v1 - v0
+        f = np.clip(((u - u0) * du + (v - v0) * dv) / max(du * du + dv * dv, 1e-9), 0.0, 1.0)
+        band = np.hypot(u - (u0 + f * du), v - (v0 + f * dv)) <= radius
+        rgb = self._rgb.copy()
+        light = rgb[..., 0] > 127
+        rgb[band & light] = 60
+        rgb[band & ~light] = 200
+        return rgb
+
     def truth(self) -> dict:
-        return {"scripted": self.outcome.value, "holding": self._holding}
+        out = {"scripted": self.outcome.value, "holding": self._holding}
+        if self._pushed is not None:
+            out["push"] = self._pushed.value
+        return out
 
     def set_members(self, objects: str) -> list[str]:
         names = []
@@ -202,6 +285,9 @@ class ScriptedWorld(World, Oracle, NamedObjects):
 
     # --- used by the scripted gripper
     def grasped(self) -> bool:
+        if not self._approached:   # closed at home, before a push: on nothing, and no close fault here
+            self._holding = False
+            return False
         self._fault_here("close")
         self._holding = self.grasps_object
         return self._holding

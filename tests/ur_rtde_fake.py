@@ -53,6 +53,7 @@ class FakeRobot:
         self.pose = list(pose)
         self.surface_z: float | None = None        # below it the TCP feels a spring ...
         self.stiffness_n_m = 4000.0                 # ... of this stiffness
+        self.wall_x_m: float | None = None          # beyond it (larger x) the TCP feels the same spring along -x (a bin wall a push meets)
         self.protective_below_z: float | None = None  # crossing it trips a protective stop (once)
         self.drop_link_below_z: float | None = None   # crossing it drops both RTDE links (once)
         self.emergency = False
@@ -162,10 +163,12 @@ class FakeRobot:
         return False
 
     def force(self) -> list[float]:
-        fz = 0.0
+        fx = fz = 0.0
         if self.surface_z is not None and self.pose[2] < self.surface_z:
             fz = self.stiffness_n_m * (self.surface_z - self.pose[2])
-        return [0.0, 0.0, fz, 0.0, 0.0, 0.0]
+        if self.wall_x_m is not None and self.pose[0] > self.wall_x_m:
+            fx = -self.stiffness_n_m * (self.pose[0] - self.wall_x_m)
+        return [fx, 0.0, fz, 0.0, 0.0, 0.0]
 
     def free(self) -> bool:
         """Whether a command would be carried out now."""

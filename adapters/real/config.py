@@ -33,6 +33,10 @@ class ArmConfig(StrictModel):
     """Tool acceleration limit (the UR's moveL default, the simulator's `tool_accel_m_s2`)."""
     descent_speed_m_s: float = Field(default=0.05, gt=0, le=0.25)
     """Speed of the guarded descent onto the grasp (slow: the force guard stops it within a few mm)."""
+    push_speed_m_s: float = Field(default=0.05, gt=0, le=0.25)
+    """Speed of a push's guarded linear move along the table: the descent's, at which the force guard
+    read every poll stops the arm within a few mm (VPG, Zeng et al. 2018, pushed at a tenth of its
+    arm's joint speed, a few cm/s at the tool); the simulator's `push_speed_m_s`."""
     force_guard_n: float = Field(default=40.0, gt=0, le=150.0)
     """TCP force that stops the descent: the simulator's collision stop, far below the UR's
     150 N protective stop so that the arm stops before the safety system does."""

@@ -23,11 +23,12 @@ import random
 import cv2
 import numpy as np
 
-from adapters.base import Gripper, World
+from adapters.base import Gripper, Pusher, World
 from adapters.core.camera import CameraModel
 from adapters.core.config import CellContext
 from adapters.core.errors import AdapterError, ConfigError
-from adapters.core.values import Motion, Observation, ToolTarget
+from adapters.core.motion import push_jaw_yaw
+from adapters.core.values import Motion, Observation, PushTarget, ToolTarget
 from adapters.real.calibration import Calibration, load_calibration
 from adapters.real.config import RealWorldConfig
 from adapters.real.realsense import RealSenseCamera
@@ -37,7 +38,7 @@ from adapters.real.ur5 import UR5Arm, tool_rotvec
 VERIFY_PX = 128
 
 
-class RealWorld(World):
+class RealWorld(World, Pusher):
     backend = "real"
 
     def __init__(self, cfg: RealWorldConfig, context: CellContext, arm: UR5Arm | None = None,
@@ -142,6 +143,35 @@ class RealWorld(World):
         t = self.arm.move(above)
         descent = self.arm.descend(grasp)
         return Motion(t + descent.duration_s, descent.collided, descent.peak_force_n)
+
+    def push(self, target: PushTarget) -> Motion:
+        """Above the start at `above_m`, the guarded descent to the push height, the guarded linear
+        move along the direction for the length at `push_speed_m_s` (both stop where the force guard
+        or the controller's contact detection stops them), then straight up and home (`home`: a
+        protective stop on the way is cleared first). The jaws close across the push
+        (push_jaw_yaw) with the fingers as the cycle left them (closed). A push whose start or end,
+        at the push height or above it, lies outside the workspace box is refused before the arm
+        moves at all."""
+        a = self.cfg.arm
+        z = self._base_z(max(target.z_m, a.floor_clearance_m))
+        rot = tool_rotvec(push_jaw_yaw(target.yaw_rad) + a.yaw_offset_rad)
+        ex, ey = target.end
+        start = [target.x_m, target.y_m, z, *rot]
+        end = [ex, ey, z, *rot]
+        above = [target.x_m, target.y_m, z + a.above_m, *rot]
+        for pose in (start, end, above, [ex, ey, z + a.above_m, *rot]):
+            self.arm.check_workspace(pose)
+        t = self.arm.move(above)
+        descent = self.arm.descend(start)
+        t += descent.duration_s
+        peak = descent.peak_force_n
+        collided = descent.collided
+        if not collided:
+            stroke = self.arm.guarded_move(end, a.push_speed_m_s, "push")
+            t += stroke.duration_s
+            peak = max(peak, stroke.peak_force_n)
+            collided = stroke.collided
+        return Motion(t + self.home().duration_s, collided, peak)
 
     def lift(self) -> Motion:
         pose = self.arm.tcp_pose()
