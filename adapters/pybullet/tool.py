@@ -2,13 +2,15 @@
 flange by a force-limited constraint (what a UR5-like arm does with its tool), and its motions.
 
 Only contact phases are stepped through physics: the guarded descent from just above what lies under
-the fingers, the lift out of the pile and the hold. Free-space moves (home -> above the grasp, back
+the fingers, the lift out of the pile and the hold, and a push's straight stroke (at `push_speed_m_s`,
+stopped where the horizontal contact force passes `push_force_limit_n`). Free-space moves (home -> above the grasp, back
 home, to the place bin) are timed in closed form under the tool's speed and acceleration limits
 (motion.py) and done by setting poses, so a motion's duration is simulated time of the whole motion
 while the cost is that of contact. The arm misses each target by a seeded random execution error.
 
 The tool acts on the scene (scene.py): it freezes the objects out of the fingers' reach during an
-approach, thaws them before anything settles, carries what it lifted and puts it down again.
+approach (during a push, those out of reach of the whole corridor it sweeps), thaws them before
+anything settles, carries what it lifted and puts it down again.
 """
 
 from __future__ import annotations
