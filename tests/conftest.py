@@ -44,6 +44,7 @@ class Trace(CycleListener):
         self.transitions: list[tuple[str, str, str]] = []
         self.grippers: list[tuple[str, str]] = []
         self.attempts: list[dict[str, Any]] = []
+        self.pushes: list[dict[str, Any]] = []
         self.summaries: list[dict[str, Any]] = []
         self.on_enter = on_enter or {}
         self.commands = CommandQueue()   # give it to the runner: Runner(cell, [trace], commands=trace.commands)
@@ -70,6 +71,9 @@ class Trace(CycleListener):
 
     def on_attempt(self, view, attempt):
         self.attempts.append(attempt.json)
+
+    def on_push(self, view, push):
+        self.pushes.append(push.json)
 
     def on_summary(self, view, summary):
         self.summaries.append(summary)
