@@ -21,6 +21,34 @@ class PolicyConfig(AdapterConfig):
     where; `truth` pushes with the simulator's exact poses). Off unless set: the paper's protocol had
     no push; config/default.toml turns it on."""
 
+    # The push rule's own settings (policies/push.py): read only when `push` is on.
+    push_length_m: float = Field(default=0.10, gt=0, le=0.3)
+    """How far the closed fingertips travel: Zeng et al. 2018 (VPG, IROS) push 10 cm, enough to take a
+    ball out of a corner and short enough that it seldom reaches the far side of the bin."""
+    push_height_m: float = Field(default=0.015, gt=0, le=0.1)
+    """Fingertips' height above the bin floor during the push: below the centre of the lowest object
+    in the shipped catalogues (the banana lying down, 36 mm thick: 18 mm; the racquetball's is at
+    27.7 mm), so every object meets the fingers below its widest part and is driven, not ridden over;
+    above the floor by four times a D435's depth noise at 1 m (3.6 mm at 848 x 480), so the tips do
+    not drag on it."""
+    push_min_height_m: float = Field(default=0.01, gt=0, le=0.1)
+    """What stands more than this above the floor is an object: three times the D435's depth noise at
+    1 m (Intel's formula, 2.4-3.6 mm), so floor noise never segments as one."""
+    push_min_area_m2: float = Field(default=4e-4, ge=0, le=0.01)
+    """Smaller standing blobs are noise, not objects: 2 x 2 cm, a third of the smallest object's
+    footprint in the catalogues (the racquetball, 55 mm across)."""
+    push_clearance_m: float = Field(default=0.005, ge=0, le=0.05)
+    """The floor must be clear this far around the closed fingertips' footprint where they go down:
+    the bin region's own inset from the walls (FLOOR_EDGE_M, 5 mm) and about a pixel's depth noise."""
+    push_finger_thickness_m: float = Field(default=0.02, gt=0, le=0.1)
+    """A finger's thickness along the closing direction (`truth`'s `finger_thickness_m`): the closed
+    fingers' footprint and the open fingers' landing zones."""
+    push_margin_m: float = Field(default=0.01, ge=0, le=0.1)
+    """An object fits between the open fingers with this to spare (`truth`'s `margin_m`)."""
+    push_insertion_m: float = Field(default=0.05, ge=0, le=0.15)
+    """How far below an object's top the fingertips go in a grasp (`truth`'s `insertion_m`, the world's
+    default): something higher in a finger's landing zone blocks that grasp."""
+
     seed: int | None = Field(default=None, ge=0)
     """Seed of the policy's own randomness; default: the cell's seed."""
 
