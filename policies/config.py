@@ -34,9 +34,11 @@ class PolicyConfig(AdapterConfig):
     push_min_height_m: float = Field(default=0.01, gt=0, le=0.1)
     """What stands more than this above the floor is an object: three times the D435's depth noise at
     1 m (Intel's formula, 2.4-3.6 mm), so floor noise never segments as one."""
-    push_min_area_m2: float = Field(default=4e-4, ge=0, le=0.01)
-    """Smaller standing blobs are noise, not objects: 2 x 2 cm, a third of the smallest object's
-    footprint in the catalogues (the racquetball, 55 mm across)."""
+    push_min_area_m2: float = Field(default=1e-3, ge=0, le=0.01)
+    """Smaller standing blobs are noise, not objects: the simulated D435's correlated depth noise
+    left blobs of up to 7e-4 m2 standing 1-2 cm above a bare floor even after the 5 x 5 median
+    (measured in the pybullet cell at 640 x 360); 1e-3 m2 is still under half the smallest object's
+    footprint in the catalogues (the racquetball, 55 mm across: 2.4e-3 m2)."""
     push_clearance_m: float = Field(default=0.005, ge=0, le=0.05)
     """The floor must be clear this far around the closed fingertips' footprint where they go down:
     the bin region's own inset from the walls (FLOOR_EDGE_M, 5 mm) and about a pixel's depth noise."""

@@ -34,11 +34,10 @@ class Fingers:
     span_px: float | None    # the open fingers' outer extent with the wall clearance (Observation.open_span_px)
 
     def tip_half_m(self) -> tuple[float, float]:
-        """Half the closed fingertips' footprint (along the travel, across it): the closed pads make a
-        block of (2 thicknesses + the closed gap) by the pad width; the rule assumes the world turns
-        its narrow side across the travel (the fingers thread between an object and a wall that way)."""
-        dims = (2 * self.thickness_m + self.closed_m, self.width_m)
-        return max(dims) / 2, min(dims) / 2
+        """Half the closed fingertips' footprint (along the travel, across it): the jaws close across
+        the push (the simulated tool's `push_jaw_yaw`), so the pads' width lies along the travel and
+        the closed block (two thicknesses and the gap left when closed) across it."""
+        return self.width_m / 2, (2 * self.thickness_m + self.closed_m) / 2
 
 
 @dataclass
@@ -102,7 +101,11 @@ def segment(observation: Observation, min_height_m: float, min_area_m2: float) -
     bridges the hole bands inside an object; components smaller than `min_area_m2` are noise."""
     if observation.depth is None:
         return None
-    found = height_map(observation, observation.depth)
+    # a 5 x 5 median first: a D435's per-pixel noise (the simulated one's reaches +-8 mm at 1 m) would
+    # otherwise put the floor's own pixels above `min_height_m`; it keeps edges and lets a hole stay
+    # a hole only where holes are the majority around it
+    depth = cv2.medianBlur(np.ascontiguousarray(observation.depth, dtype=np.float32), 5)
+    found = height_map(observation, depth)
     if found is None:
         return None
     heights, px_per_m = found
