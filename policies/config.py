@@ -47,6 +47,13 @@ class PolicyConfig(AdapterConfig):
     fingers' footprint and the open fingers' landing zones."""
     push_margin_m: float = Field(default=0.01, ge=0, le=0.1)
     """An object fits between the open fingers with this to spare (`truth`'s `margin_m`)."""
+    push_too_wide: bool = False
+    """Also push what is wider than the stroke whichever way it lies (the flat cracker box), to turn it
+    against a wall. Off: sliding does not make such a box fit, and a push cannot tip it onto a narrow
+    side (a 72 mm-high, 158 mm-wide box pushed at its top needs a force over 1.1 x its weight to pivot
+    about its far edge, while the floor's friction, 0.5 x its weight, lets it slide first); in
+    benchmarks/push_rule.py no such push left a sugar or cracker box graspable (0 of 8); in the
+    pybullet cell 9 pushes of a flat cracker box moved it in 1 (docs/results.md)."""
     push_insertion_m: float = Field(default=0.05, ge=0, le=0.15)
     """How far below an object's top the fingertips go in a grasp (`truth`'s `insertion_m`, the world's
     default): something higher in a finger's landing zone blocks that grasp."""

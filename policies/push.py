@@ -150,7 +150,7 @@ class _Planner:
         if self.blob.top_m <= self.cfg.push_height_m:
             return None           # the fingertips would pass over it
         if not self.angles:
-            return "too_wide"
+            return "too_wide" if self.cfg.push_too_wide else None
         if self.test.graspable_at(self.blob, self.c, self.scene, self.fingers, self.angles, self.others):
             return None
         walls = self._near_walls(self.c)

@@ -122,10 +122,11 @@ def test_a_ball_against_one_wall_needs_no_push_the_fingers_close_along_the_wall(
     assert RULE.choose(observe(depth)) is None
 
 
-def test_a_box_wider_than_the_stroke_gets_a_push():
+def test_a_box_wider_than_the_stroke_gets_a_push_only_when_asked_for():
     depth = floor()
     box(depth, 320, 180, 0.079, 0.105, 0.07)       # the cracker box lying flat: 158 mm > 150 mm
-    push = RULE.choose(observe(depth))
+    assert RULE.choose(observe(depth)) is None     # a push cannot make it fit (push_too_wide's reasons)
+    push = GeometricPush(PolicyConfig(type="heuristic", push_too_wide=True)).choose(observe(depth))
     assert push is not None and push.reason == "too_wide"
     assert start_clear(push, depth) and inside(end(push))
 
