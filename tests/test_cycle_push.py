@@ -145,3 +145,10 @@ def test_a_world_that_cannot_push_is_refused_when_push_is_on():
     with pytest.raises(ConfigError, match="cannot push"):
         build_push_rule(scripted_config(policy={"push": True}), NoArmForPushes())
     assert build_push_rule(scripted_config(policy={"push": False}), NoArmForPushes()) is None
+
+
+def test_a_push_stopped_by_force_still_says_whether_it_moved_what_it_met():
+    trace, _, _ = run(CentrePush(), policy={"script": ["none", "grasp"]}, world={"push_script": ["collision"]}, **ONE)
+    assert [(p["outcome"], p["moved"]) for p in trace.pushes] == [("collision", False)]
+    trace, _, _ = run(CentrePush(), policy={"script": ["none", "grasp"]}, world={"push_script": ["moved"]}, **ONE)
+    assert [(p["outcome"], p["moved"]) for p in trace.pushes] == [("moved", True)]

@@ -123,6 +123,7 @@ class PushAttempt:
     t_e_s: float
     observation: Observation | None = None   # the frame the push was planned on
     after: Observation | None = None         # the frame the push's outcome was judged on
+    moved: bool | None = None                # the corridor's depth changed (also when force stopped it)
     truth: dict[str, Any] | None = None
     fault: str | None = None
 
@@ -139,6 +140,7 @@ class PushAttempt:
             "push": self.push.as_dict() if self.push is not None else None,
             "success": False,
             "outcome": self.outcome.value,
+            "moved": self.moved,
             "t_c_s": self.t_c_s,
             "t_e_s": self.t_e_s,
             "gripper": self.gripper,

@@ -225,13 +225,11 @@ class Runner:
         if done is None:
             return
         grip, motion, after = done[:3]
-        if motion.collided:
-            outcome = PushOutcome.COLLISION
-        else:
-            outcome = PushOutcome.MOVED if push_moved(self._observation, after, self._push) else PushOutcome.NO_MOVE
-        if outcome is PushOutcome.MOVED:
+        moved = push_moved(self._observation, after, self._push)   # judged on a force stop too
+        outcome = PushOutcome.COLLISION if motion.collided else PushOutcome.MOVED if moved else PushOutcome.NO_MOVE
+        if moved:
             self.memory.clear()   # what failed before may stand elsewhere now
-        self._ending = {"truth": done[3] if len(done) > 3 else None, "after": after}
+        self._ending = {"truth": done[3] if len(done) > 3 else None, "after": after, "moved": moved}
         self.machine.send("pushed", duration_s=grip.duration_s + motion.duration_s, outcome=outcome)
 
     def _do_approach(self) -> None:
@@ -394,7 +392,7 @@ class Runner:
             push = PushAttempt(
                 finished.number, view.trial, view.scene_seed, view.cfg.task.objects, view.gripper, view.policy,
                 finished.grasp, finished.outcome, finished.t_c_s, finished.t_e_s, observation=self._observation,
-                after=ending.get("after"), truth=ending.get("truth"), fault=finished.fault)
+                after=ending.get("after"), moved=ending.get("moved"), truth=ending.get("truth"), fault=finished.fault)
             self._emit("on_push", view, push)
             self._emit("on_summary", view, self.scoreboard.summary(view, done=False, reason=None))
         elif finished is not None:
