@@ -6,7 +6,9 @@
     graspcell watch --connect tls/10.0.0.5:7447 --tls-ca ca.pem --tls-cert me.pem --tls-key me.key
 
 `table` redraws a rich table (state, trial, attempt, gripper, policy, the last outcomes, the running
-summary, alive or gone); `json` prints every message as one JSON line, plus a `graspcell.presence/1`
+summary, alive or gone); pushes (`[policy] push`) are shown apart from grasp attempts: `push:moved`
+among the last outcomes, `push N` in the attempt column while the cell pushes, and a pushes column
+(the summary's count, with the outcomes of that trial's pushes this watcher saw); `json` prints every message as one JSON line, plus a `graspcell.presence/1`
 line when a cell's liveliness token appears or disappears. Late joiners first ask each cell's cache
 for its last state and summary. Ctrl-C ends it (exit 0).
 
@@ -40,7 +42,9 @@ class CellView:
     alive: bool | None = None
     state: dict[str, Any] | None = None
     summary: dict[str, Any] | None = None
-    outcomes: list[str] = field(default_factory=list)   # the last few, newest last
+    outcomes: list[str] = field(default_factory=list)   # the last few, newest last; a push's as push:<outcome>
+    # trial -> push outcome -> count, from the push records seen (the summary counts pushes, not their outcomes)
+    push_outcomes: dict[Any, dict[str, int]] = field(default_factory=dict)
 
     def take(self, message: dict[str, Any]) -> None:
         schema = message.get("schema")
@@ -49,9 +53,20 @@ class CellView:
         elif schema == msgs.SUMMARY and _newer(message, self.summary):
             self.summary = message
         elif schema == msgs.ATTEMPT:
-            self.outcomes = (self.outcomes + [str(message.get("outcome"))])[-6:]
+            outcome = str(message.get("outcome"))
+            if is_push(message):
+                seen = self.push_outcomes.setdefault(message.get("trial"), {})
+                seen[outcome] = seen.get(outcome, 0) + 1
+                outcome = f"push:{outcome}"
+            self.outcomes = (self.outcomes + [outcome])[-6:]
         elif schema == msgs.PRESENCE:
             self.alive = bool(message.get("alive"))
+
+
+def is_push(message: dict[str, Any]) -> bool:
+    """An attempt record is a push's only when it says so: a reader that finds no `kind` (a cell from
+    before pushes) reads a grasp (docs/bus.md)."""
+    return message.get("kind") == "push"
 
 
 def _newer(message: dict[str, Any], current: dict[str, Any] | None) -> bool:
@@ -157,18 +172,36 @@ class _Table:
         # the state is the trial running now, the summary the last one published: at a trial's start
         # that is still the previous trial's, so each group says which trial it is of
         for name in ("cell", "alive", "now: trial", "state", "attempt", "gripper", "policy", "last outcomes",
-                     "summary of", "attempts", "success", "MPPH", "left", "end"):
+                     "summary of", "attempts", "success", "pushes", "MPPH", "left", "end"):
             table.add_column(name)
         for name in sorted(self.views):
             v = self.views[name]
             s, m = v.state or {}, v.summary or {}
             rate = f"{100 * m['success_rate']:.0f}%" if isinstance(m.get("success_rate"), (int, float)) else ""
             alive = {True: "[green]yes[/]", False: "[red]gone[/]", None: "?"}[v.alive]
-            table.add_row(name, alive, _s(s.get("trial")), _s(s.get("state")), _s(s.get("attempt")),
+            table.add_row(name, alive, _s(s.get("trial")), _s(s.get("state")), _in_flight(s),
                           _s(s.get("gripper")), _s(s.get("policy")), " ".join(v.outcomes),
-                          _summary_of(s, m), _s(m.get("attempts")), rate, f"{m['mpph']:.0f}" if "mpph" in m else "",
+                          _summary_of(s, m), _s(m.get("attempts")), rate, _pushes(v, m),
+                          f"{m['mpph']:.0f}" if isinstance(m.get("mpph"), (int, float)) else "",
                           _s(m.get("objects_left")), _s(m.get("reason")) if m.get("done") else "")
         return table
+
+
+def _in_flight(state: dict[str, Any]) -> str:
+    # during a push `attempt` is null and `push` numbers it (pushes are counted apart from attempts)
+    if state.get("state") == "push" and state.get("push") is not None:
+        return f"push {state['push']}"
+    return _s(state.get("attempt"))
+
+
+def _pushes(view: CellView, summary: dict[str, Any]) -> str:
+    """The summary's trial's pushes, with the outcomes of those this watcher saw (`2 (moved 1, no_move 1)`);
+    blank for a cell whose summary has no `pushes` (one from before pushes)."""
+    if summary.get("pushes") is None:
+        return ""
+    seen = view.push_outcomes.get(summary.get("trial"), {})
+    by = ", ".join(f"{k} {n}" for k, n in sorted(seen.items()))
+    return f"{summary['pushes']}" + (f" ({by})" if by else "")
 
 
 def _summary_of(state: dict[str, Any], summary: dict[str, Any]) -> str:
