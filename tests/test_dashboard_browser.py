@@ -251,3 +251,45 @@ def test_a_recorded_pybullet_run_replays_into_the_dashboard(page, tmp_path):
         finally:
             player.join(60)
         page.wait_for_selector(f"{card}.gone", timeout=15000)   # the replay over, the cell leaves
+
+
+def test_pushes_are_drawn_on_the_frame_and_counted_apart(page, monkeypatch):
+    """A scripted cell that finds no grasp every other plan and pushes (a push rule injected: the
+    scripted world has no depth for GeometricPush): the arrow and its reason on the frame, the pushes
+    apart from the attempts in the figures, small marks on the strip, the push state on the diagram."""
+    import controller.cycle.cell as cell_module
+    from tests.test_cycle_push import CentrePush
+
+    monkeypatch.setattr(cell_module, "build_push_rule", lambda cfg, world: CentrePush())
+    port = free_port()
+    cfg = live_config("pusher", port, bus=PICTURES, world=SLOW_WORLD,
+                      policy={"type": "scripted", "script": ["none", "grasp"], "push": True})
+    cell = CellThread(cfg, forever=True).start(listening_on=port)
+    card = '[data-cell="pusher"]'
+    try:
+        with serving(("127.0.0.1", 0), [endpoint(port)]) as server, \
+                plain_session(connect=[endpoint(port)], mode="client") as session:
+            page.goto(server.url)
+            page.wait_for_function(f"() => document.querySelectorAll('{card} .strip span.push').length >= 2",
+                                   timeout=15000)
+            assert page.locator(f'{card} .diagram .node[data-state="push"]').count() == 1
+            # the live frame alternates between a push's and a grasp's: wait for a push's, arrow and reason
+            page.wait_for_function(f"""() => {{
+                const t = document.querySelector('{card} svg.grasp .push-arrow text.push-label');
+                return t && t.textContent === 'test'
+                    && document.querySelector('{card} svg.grasp .push-arrow polygon') !== null; }}""", timeout=15000)
+            seen = page.inner_text(f"{card} .seen-count")
+            assert " attempts, " in seen and "push" in seen and "moved" in seen, seen
+            assert page.inner_text(f"{card} .s-pushes") not in ("", "—")
+            # the strip: a push's mark is titled as a push, numbered apart from the attempts
+            titles = page.eval_on_selector_all(f"{card} .strip span.push", "ss => ss.map(s => s.title)")
+            assert titles[0] == "push 1: moved", titles
+            # scrub back to the first push: its outcome and reason, its frame with the arrow
+            info = page.evaluate(f"""() => {{
+                const r = document.querySelector('{card} .scrub');
+                r.value = 0; r.dispatchEvent(new Event('input'));
+                return document.querySelector('{card} .scrub-info').textContent; }}""")
+            assert info.startswith("trial 1 · push 1: moved (test)"), info
+            stop(session, cell, "pusher")
+    finally:
+        cell.abandon()

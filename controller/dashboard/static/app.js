@@ -7,11 +7,12 @@ const STATE = "graspcell.state/1", ATTEMPT = "graspcell.attempt/1", SUMMARY = "g
       PRESENCE = "graspcell.presence/1", FRAME = "graspcell.frame/1", QUALITY = "graspcell.quality/1",
       VERIFY = "graspcell.verify/1", DEPTH = "graspcell.depth/1", DASHBOARD = "graspcell.dashboard/1";
 const KEPT = 300, KEPT_FRAMES = 100;   // attempts (strip, plot, timeline) and their frames kept per card
-// where each state of the pick cycle sits in the diagram (viewBox 560 x 250); the edges come from
-// the machine's declaration (/api/machine), so a new transition shows without touching this
+// where each state of the pick cycle sits in the diagram (viewBox 560 x 290); the edges come from
+// the machine's declaration (/api/machine), so a new transition shows without touching this. push
+// sits low, off reset's row: plan -> push runs between place and verify, and reset <-> fault clear of it
 const LAYOUT = { idle: [45, 40], observe: [150, 40], plan: [255, 40], approach: [360, 40], close: [480, 40],
                  lift: [480, 125], verify: [360, 125], place: [255, 125], paused: [150, 125], done: [45, 125],
-                 reset: [255, 210], fault: [480, 210] };
+                 reset: [255, 210], fault: [480, 210], push: [400, 270] };
 const BOX = [80, 26];
 const SVG = "http://www.w3.org/2000/svg";
 const cells = new Map();
@@ -43,7 +44,7 @@ function card(name) {
   const node = document.getElementById("card").content.firstElementChild.cloneNode(true);
   node.dataset.cell = name;
   el(node, ".name").textContent = name;
-  c = { name, node, attempts: [], transitions: [], frame: null, quality: null, lastState: null,
+  c = { name, node, attempts: [], transitions: [], frame: null, quality: null, lastState: null, trialEnds: new Map(),
         frames: new Map(), latest: null, pinned: null, chosen: { gripper: false, policy: false },
         past: { [DEPTH]: new Map(), [VERIFY]: new Map() }, now: {} };
   cells.set(name, c);
@@ -136,7 +137,9 @@ async function send(c, command) {
 // ---------------------------------------------------------------- what comes in
 function onState(c, m) {
   el(c.node, ".state-name").textContent = m.state;
-  el(c.node, ".where").textContent = `trial ${m.trial ?? "—"} · attempt ${m.attempt ?? "—"} · ${m.gripper} · ${m.policy}`;
+  // during a push `attempt` is null and `push` numbers it: pushes are counted apart from attempts
+  const doing = m.state === "push" && m.push != null ? `push ${m.push}` : `attempt ${m.attempt ?? "—"}`;
+  el(c.node, ".where").textContent = `trial ${m.trial ?? "—"} · ${doing} · ${m.gripper} · ${m.policy}`;
   follow(el(c.node, "select.gripper"), m.gripper, c.chosen.gripper);
   follow(el(c.node, "select.policy"), m.policy, c.chosen.policy);
   for (const [s, g] of c.nodes) g.classList.toggle("lit", s === m.state);
@@ -173,27 +176,55 @@ function onSummary(c, m) {
   q(".s-trial", m.trial);
   q(".s-end", m.done ? m.reason : "running");
   q(".s-of-trial", `(trial ${m.trial})`);
+  // the trial's pushes (a cell from before pushes sends none), with the outcomes of those this page saw
+  const seen = pushOutcomes(c.attempts.filter(a => a.kind === "push" && a.trial === m.trial));
+  q(".s-pushes", m.pushes == null ? "—" : `${m.pushes}` + (seen ? ` (${seen})` : ""));
+  if (m.done) c.trialEnds.set(m.trial, m.reason);   // keyed by trial: the replay may repeat one
+  seenCount(c);
+}
+
+// "moved 2, no_move 1": the outcomes of some pushes, most frequent first
+function pushOutcomes(pushes) {
+  const n = new Map();
+  for (const p of pushes) n.set(p.outcome, (n.get(p.outcome) || 0) + 1);
+  return [...n].sort((a, b) => b[1] - a[1]).map(([o, k]) => `${o} ${k}`).join(", ");
+}
+
+// the figures over all the trials seen: grasp attempts, pushes apart, and how the trials ended
+function seenCount(c) {
+  const grasps = c.attempts.filter(a => a.kind !== "push"), pushes = c.attempts.filter(a => a.kind === "push");
+  const ok = grasps.filter(a => a.success).length;
+  let text = grasps.length || !pushes.length
+    ? `${grasps.length} attempts, ${ok} ok` + (grasps.length ? ` (${fmt(100 * ok / grasps.length, 0)}%)` : "")
+    : "no attempt yet";
+  if (pushes.length) text += ` · ${pushes.length} push${pushes.length > 1 ? "es" : ""} (${pushOutcomes(pushes)})`;
+  if (c.trialEnds.size) {
+    const clear = [...c.trialEnds.values()].filter(r => r === "bin_clear").length;
+    text += ` · ${c.trialEnds.size} trial${c.trialEnds.size > 1 ? "s" : ""} ended, ${clear} bin_clear`;
+  }
+  el(c.node, ".seen-count").textContent = text;
 }
 
 function onAttempt(c, m) {
+  // a record with no kind is a grasp's (a cell from before pushes); a push's `attempt` is its push number
+  const kind = m.kind === "push" ? "push" : "grasp";
   c.attempts.push({ success: !!m.success, outcome: m.outcome, attempt: m.attempt, trial: m.trial,
-                    kind: m.kind || "grasp", grasp: m.grasp || m.push || null });
+                    kind, grasp: m.grasp || null, push: kind === "push" ? m.push || null : null });
   if (c.attempts.length > KEPT) c.attempts.shift();
   const strip = el(c.node, ".strip");
   const s = document.createElement("span");
-  s.className = "o-" + m.outcome;
-  s.title = `attempt ${m.attempt}: ${m.outcome}`;
+  s.className = (kind === "push" ? "push " : "") + "o-" + m.outcome;
+  s.title = `${kind === "push" ? "push" : "attempt"} ${m.attempt}: ${m.outcome}`;
   strip.appendChild(s);
   while (strip.children.length > 40) strip.firstChild.remove();
-  const ok = c.attempts.filter(a => a.success).length;
-  el(c.node, ".seen-count").textContent = `${c.attempts.length} attempts, ${ok} ok` +
-    (c.attempts.length ? ` (${fmt(100 * ok / c.attempts.length, 0)}%)` : "");
+  seenCount(c);
   plot(c);
   timeline(c);
 }
 
 // ---------------------------------------------------------------- the timeline: scrub back
-function frameKey(trial, attempt) { return `${trial}:${attempt}`; }
+// pushes have numbers of their own, so a push's key says so: push 1 is not attempt 1
+function frameKey(trial, attempt, kind) { return kind === "push" ? `${trial}:push${attempt}` : `${trial}:${attempt}`; }
 
 function timeline(c) {
   const r = el(c.node, ".scrub"), n = c.attempts.length;
@@ -201,7 +232,7 @@ function timeline(c) {
   r.max = Math.max(0, n - 1);
   if (c.pinned === null) r.value = r.max;
   else {   // the attempt looked at stays under the thumb as older ones fall off the front
-    const i = c.attempts.findIndex(a => frameKey(a.trial, a.attempt) === c.pinned);
+    const i = c.attempts.findIndex(a => frameKey(a.trial, a.attempt, a.kind) === c.pinned);
     if (i < 0) goLive(c); else r.value = i;
   }
 }
@@ -210,12 +241,14 @@ function scrub(c, i) {
   const a = c.attempts[i];
   if (!a) return;
   if (i === c.attempts.length - 1 && c.pinned === null) return;
-  c.pinned = frameKey(a.trial, a.attempt);
+  c.pinned = frameKey(a.trial, a.attempt, a.kind);
   el(c.node, "button.live").disabled = false;
   c.node.classList.add("scrubbing");
   const f = c.frames.get(c.pinned);
-  const where = `trial ${a.trial} · attempt ${a.attempt}: ${a.outcome}` +
-    (a.grasp && typeof a.grasp.score === "number" ? `, score ${fmt(a.grasp.score, 2)}` : "");
+  const where = a.kind === "push"
+    ? `trial ${a.trial} · push ${a.attempt}: ${a.outcome}` + (a.push && a.push.reason ? ` (${a.push.reason})` : "")
+    : `trial ${a.trial} · attempt ${a.attempt}: ${a.outcome}` +
+      (a.grasp && typeof a.grasp.score === "number" ? `, score ${fmt(a.grasp.score, 2)}` : "");
   el(c.node, ".scrub-info").textContent = f ? where : `${where} (no frame kept for it: frames come at most [bus] frame_rate_hz)`;
   el(c.node, ".scrub-info").className = "scrub-info o-text-" + a.outcome;
   if (f) showFrame(c, f);
@@ -242,7 +275,7 @@ function goLive(c) {
 
 // a picture kept by the attempt it belongs to, for the timeline; shown now unless the user looks back
 function keep(c, schema, m, show) {
-  if (m.attempt != null) {
+  if (m.attempt != null) {   // a grasp's (a depth or verify view has no push number to key a push by)
     const past = c.past[schema];
     past.set(frameKey(m.trial, m.attempt), m);
     while (past.size > KEPT_FRAMES) past.delete(past.keys().next().value);
@@ -251,17 +284,19 @@ function keep(c, schema, m, show) {
   if (c.pinned === null) show(c, m);
 }
 
-// the success rate over the attempts seen, with its axes: rate 0-100% up, attempts seen across
+// the success rate over the grasp attempts seen (a push is no pick to count against it), with its
+// axes: rate 0-100% up, attempts seen across
 function plot(c) {
   const p = el(c.node, ".plot");
-  const n = c.attempts.length, L = 36, R = 334, T = 6, B = 96;
+  const grasps = c.attempts.filter(a => a.kind !== "push");
+  const n = grasps.length, L = 36, R = 334, T = 6, B = 96;
   const x = i => (n <= 1 ? R : L + (i / (n - 1)) * (R - L)), y = r => B - r * (B - T);
   let ok = 0;
   const cum = [], roll = [];
-  c.attempts.forEach((a, i) => {
+  grasps.forEach((a, i) => {
     ok += a.success;
     cum.push(`${x(i).toFixed(1)},${y(ok / (i + 1)).toFixed(1)}`);
-    const w = c.attempts.slice(Math.max(0, i - 19), i + 1);
+    const w = grasps.slice(Math.max(0, i - 19), i + 1);
     roll.push(`${x(i).toFixed(1)},${y(w.filter(v => v.success).length / w.length).toFixed(1)}`);
   });
   p.replaceChildren();
@@ -271,7 +306,7 @@ function plot(c) {
   }
   svg("line", { x1: L, x2: L, y1: T, y2: B, class: "frame-line" }, p);
   if (n) {
-    const first = c.attempts[0], last = c.attempts[n - 1];
+    const first = grasps[0], last = grasps[n - 1];
     svg("text", { x: L, y: B + 12, class: "axis x start" }, p).textContent = `${first.trial}:${first.attempt}`;
     svg("text", { x: R, y: B + 12, class: "axis x end" }, p).textContent = `${last.trial}:${last.attempt}`;
   }
@@ -282,8 +317,10 @@ function plot(c) {
 }
 
 function onFrame(c, m) {
-  if (m.attempt != null && m.grasp) {
-    c.frames.set(frameKey(m.trial, m.attempt), m);
+  const key = m.attempt != null && m.grasp ? frameKey(m.trial, m.attempt)
+    : m.push_number != null && m.push ? frameKey(m.trial, m.push_number, "push") : null;
+  if (key) {
+    c.frames.set(key, m);
     while (c.frames.size > KEPT_FRAMES) c.frames.delete(c.frames.keys().next().value);
   }
   c.latest = m;
@@ -308,9 +345,12 @@ function showFrame(c, m) {
                   stroke: "#fff", "stroke-dasharray": "6 4", "stroke-opacity": 0.7 }, g);
   }
   if (m.grasp) drawGrasp(g, m.grasp, s, m.width);
+  if (m.push) drawPush(g, m.push, s, m.width);
   zoom(c);
   el(c.node, ".frame-info").textContent =
-    (m.grasp ? `attempt ${m.attempt}: planned, score ${fmt(m.grasp.score, 2)}` : `frame ${m.frame_id}: ${m.event}, no grasp`);
+    m.grasp ? `attempt ${m.attempt}: planned, score ${fmt(m.grasp.score, 2)}`
+    : m.push ? `push ${m.push_number ?? "—"}: planned (${m.push.reason || "no reason given"}), ${fmt(100 * m.push.length_m, 0)} cm`
+    : `frame ${m.frame_id}: ${m.event}, no grasp`;
   showQuality(c);
 }
 
@@ -327,6 +367,30 @@ function drawGrasp(g, grasp, s, width) {
                   stroke: "#ff2d55", "stroke-width": 2 * w, "stroke-linecap": "round" }, g);
   }
   svg("circle", { cx: u, cy: v, r: 2 * w, fill: "#ff2d55", stroke: "#fff", "stroke-width": w / 2 }, g);
+}
+
+// the planned push: an arrow from where the closed fingers go down, along the direction they travel,
+// as long as the push (captured pixels, scaled like the grasp), and its reason beside the start
+function drawPush(g, push, s, width) {
+  const u = push.u_px * s, v = push.v_px * s, a = push.angle_rad, w = Math.max(2, width / 220);
+  const len = (typeof push.length_px === "number" && push.length_px > 0 ? push.length_px * s : width / 8);
+  const ca = Math.cos(a), sa = Math.sin(a), head = Math.max(6, Math.min(len * 0.3, 5 * w));
+  const x2 = u + ca * len, y2 = v + sa * len, colour = "#00b4ff";
+  const arrow = svg("g", { class: "push-arrow" }, g);
+  svg("line", { x1: u, y1: v, x2: x2 - ca * head * 0.8, y2: y2 - sa * head * 0.8, stroke: colour,
+                "stroke-width": w, "stroke-linecap": "round" }, arrow);
+  const bx = x2 - ca * head, by = y2 - sa * head, hw = head * 0.55;
+  svg("polygon", { points: `${x2},${y2} ${bx - sa * hw},${by + ca * hw} ${bx + sa * hw},${by - ca * hw}`,
+                   fill: colour }, arrow);
+  svg("circle", { cx: u, cy: v, r: 2 * w, fill: colour, stroke: "#fff", "stroke-width": w / 2 }, arrow);
+  if (push.reason) {
+    // the label on the side away from the arrow, so that it never covers the path
+    const lx = u - ca * 4 * w, ly = v - sa * 4 * w;
+    const t = svg("text", { x: lx, y: ly, class: "push-label", "font-size": Math.max(9, width / 60),
+                            "text-anchor": ca > 0.3 ? "end" : ca < -0.3 ? "start" : "middle",
+                            "dominant-baseline": sa > 0.3 ? "auto" : sa < -0.3 ? "hanging" : "central" }, arrow);
+    t.textContent = push.reason;
+  }
 }
 
 // "bin only": the view shows the bin and a margin around it, the frame (and all drawn over it) moved
