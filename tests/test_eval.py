@@ -256,3 +256,23 @@ def test_cli_eval_needs_a_kind_and_an_out_dir(capsys):
         main(["eval", "single"])
     assert exc.value.code == 2
     assert "--out" in capsys.readouterr().err
+
+
+def test_clutter_table_shows_the_pushes_and_the_trials_ending_bin_clear(tmp_path, monkeypatch):
+    import controller.cycle.cell as cell_module
+    from tests.test_cycle_push import CentrePush
+
+    # the scripted world has no depth for GeometricPush: a rule that pushes wherever it is asked
+    monkeypatch.setattr(cell_module, "build_push_rule", lambda cfg, world: CentrePush())
+    cfg = scripted_config(world={"type": "scripted", "script": ["success"], "push_script": ["moved", "no_move"]},
+                          gripper={"type": "omni4"}, policy={"type": "scripted", "script": ["none", "grasp"], "push": True},
+                          task={"objects": "ycb_l1", "num_objects": 2, "attempts": 5, "trials": 2})
+    doc = eval_clutter(cfg, out=tmp_path, print_table=quiet)
+    total = doc["totals"]
+    assert total["pushes"] == 4 and total["push_outcomes"] == {"moved": 2, "no_move": 2}
+    assert total["attempts"] == 4 and total["trials_bin_clear"] == 2 and total["bin_clear_rate"] == 1.0
+    md = (tmp_path / "results.md").read_text()
+    assert "| seed | trial | successes | success rate | declutter | pushes | end |" in md
+    assert "| 0 | 1 | 2/2 |" in md and "| 2/2 | 2 | bin_clear |" in md
+    assert "| pushes | 4 (moved 2, no_move 2) |" in md
+    assert "| trials ending bin_clear | 2/2 |" in md

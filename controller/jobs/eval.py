@@ -131,6 +131,10 @@ def _clutter_document(base: Config, protocol: dict[str, Any], trials: list[dict[
     t = totals(records, placed=placed, removed=removed)
     t["declutter_rate_ci95"] = list(wilson(removed, placed))
     t["trials"] = len(trials)
+    # as the run's totals count them (Scoreboard.totals): how many trials ended with the bin clear
+    t["trials_bin_clear"] = sum(tr.get("reason") == "bin_clear" for tr in trials)
+    t["bin_clear_rate"] = t["trials_bin_clear"] / len(trials) if trials else 0.0
+    t["bin_clear_rate_ci95"] = list(wilson(t["trials_bin_clear"], len(trials)))
     per_seed = {}
     for seed in protocol["seeds"]:
         mine = [tr for tr in trials if tr["seed"] == seed]

@@ -109,14 +109,18 @@ def clutter_table(doc: dict[str, Any]) -> str:
         f"gripper {doc['config']['gripper']['type']}, policy {doc['config']['policy']['type']}, "
         f"world {doc['config']['world']['type']}; rates with 95% Wilson intervals",
         "",
-        "| seed | trial | successes | success rate | declutter | end |",
-        "|---|---|---|---|---|---|",
+        "| seed | trial | successes | success rate | declutter | pushes | end |",
+        "|---|---|---|---|---|---|---|",
     ]
     for tr in doc["trials"]:
+        # pushes are no attempts: `successes/attempts` counts grasps, the pushes column the pushes
         lines.append(f"| {tr['seed']} | {tr['trial']} | {tr['successes']}/{tr['attempts']} "
                      f"| {format_pct(tr['success_rate'], tr['success_rate_ci95'])} "
-                     f"| {tr['objects_removed']}/{tr['objects_placed']} | {tr['reason']} |")
+                     f"| {tr['objects_removed']}/{tr['objects_placed']} | {tr.get('pushes') or 0} | {tr['reason']} |")
     outcomes = ", ".join(f"{k} {v}" for k, v in sorted(t["outcomes"].items()))
+    push_outcomes = ", ".join(f"{k} {v}" for k, v in sorted((t.get("push_outcomes") or {}).items()))
+    ended = len(doc["trials"])
+    clear = t.get("trials_bin_clear", sum(tr.get("reason") == "bin_clear" for tr in doc["trials"]))
     lines += [
         "",
         "| figure | value |", "|---|---|",
@@ -128,6 +132,8 @@ def clutter_table(doc: dict[str, Any]) -> str:
         f"| mean t_e | {t['mean_t_e_s']:.2f} s |",
         f"| MPPH | {t['mpph']:.1f} |",
         f"| outcomes | {outcomes} |",
+        f"| pushes | {t.get('pushes') or 0}" + (f" ({push_outcomes})" if push_outcomes else "") + " |",
+        f"| trials ending bin_clear | {clear}/{ended} |",
     ]
     return "\n".join(lines)
 
