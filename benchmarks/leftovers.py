@@ -48,7 +48,7 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=20)
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     args = ap.parse_args()
-    configure("warning", "plain")
+    configure("console", "error")
     rows, causes, ends = [], Counter(), Counter()
     start = time.perf_counter()
     n = len(args.seeds) * args.trials
