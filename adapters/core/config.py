@@ -41,6 +41,16 @@ class CameraConfig(StrictModel):
     a direction with shadows, per-scene exposure and white balance, sensor noise and printed labels,
     seeded from the scene seed (adapters/pybullet/camera_model.py, docs/calibration.md "The
     camera"); `ideal` — the renderer's perfect frame (flat colours, exact depth)."""
+    render: Literal["roi", "full"] = "roi"
+    """How the simulated cell renders its overhead frame: `roi` — only the region of interest (the
+    pick bin's floor, `Observation.bin_region`, and `roi_margin_px` around it, walls included)
+    through an off-centre frustum, placed into the empty cell's view (the table and bins rendered
+    once without objects; with `d435`, once per scene under its light): inside that region the frame
+    is the full render's (tests/test_render_roi.py), outside it an object overhanging the bin's
+    walls does not show; `full` — the whole frame, every capture (adapters/pybullet/world.py)."""
+    roi_margin_px: int = Field(default=88, ge=0, le=4096)
+    """`render = "roi"`: pixels (at 1280 px frame width, scaled with it) rendered around the bin's
+    floor; at least half of [collect] crop_px, so every dataset crop lies in the rendered region."""
 
 
 @dataclass(frozen=True)

@@ -189,23 +189,44 @@ class D435Sensor:
                 self._dressed[body] = spec.name
 
     # ------------------------------------------------------------ per frame
-    def capture(self, renderer, objects: dict) -> tuple[np.ndarray, np.ndarray]:
-        light = dict(lightDirection=self.light.tolist(), lightAmbientCoeff=AMBIENT, lightDiffuseCoeff=DIFFUSE,
-                     lightSpecularCoeff=SPECULAR)
+    def _light(self) -> dict:
+        return dict(lightDirection=self.light.tolist(), lightAmbientCoeff=AMBIENT, lightDiffuseCoeff=DIFFUSE,
+                    lightSpecularCoeff=SPECULAR)
+
+    def capture(self, renderer, objects: dict, window=None) -> tuple[np.ndarray, np.ndarray]:
+        """The frame through the D435; with `window` (u0, v0, u1, v1; u0 and v0 multiples of
+        SHADOW_GRID and DEPTH_NOISE_GRID), only those pixels of it, rendered alone
+        (render.Renderer.overhead) and given the same draws as the same pixels of the full frame:
+        the colour noise's crop and the depth noise's coarse field are the full frame's, the shadows
+        are cast on the same grid. What differs lies at the window's edges (a shadow or an occlusion
+        band cast from outside it, and the blur's border)."""
         lids = {b: s for b, s in objects.items() if s.name in METAL_LIDS}
-        rgb, depth, *seg = renderer.overhead(self.camera, light=light, mask=bool(lids))
+        rgb, depth, *seg = renderer.overhead(self.camera, light=self._light(), mask=bool(lids), window=window)
         self.true_depth = depth   # the rendered depth, before the sensor's noise and holes (not written to below)
         rng = np.random.default_rng([self.seed, 1 + self._frames])
         self._frames += 1
+        origin = (0, 0) if window is None else (int(window[0]), int(window[1]))
+        return self._sense(rgb, depth, seg[0] if seg else None, lids, rng, origin)
+
+    def background(self, renderer) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(rgb, depth, true depth) of the whole frame that `renderer` (the empty cell's: world.py)
+        gives under this scene's light, through the sensor with draws of its own (seeded from the
+        scene seed): what a windowed capture shows around its window during this scene."""
+        rgb, depth = renderer.overhead(self.camera, light=self._light())
+        rng = np.random.default_rng([self.seed, 0, 0xB6])
+        colour, sensed = self._sense(rgb, depth, None, {}, rng, (0, 0))
+        return colour, sensed, depth
+
+    def _sense(self, rgb, depth, seg, lids, rng, origin) -> tuple[np.ndarray, np.ndarray]:
         threads = cv2.getNumThreads()
         cv2.setNumThreads(1)   # passes of a few ms: a second thread spent more CPU than it saved (measured);
                                # the count is restored after, and only speed depends on it
         try:
-            return self._colour(rgb, depth, rng), self._depth(depth, seg[0] if seg else None, lids, rng)
+            return self._colour(rgb, depth, rng, origin), self._depth(depth, seg, lids, rng, origin)
         finally:
             cv2.setNumThreads(threads)
 
-    def _colour(self, rgb: np.ndarray, depth: np.ndarray, rng) -> np.ndarray:
+    def _colour(self, rgb: np.ndarray, depth: np.ndarray, rng, origin=(0, 0)) -> np.ndarray:
         cam_z = float(self.camera.pose[2, 3])
         shadow = cast_shadows(depth, cam_z, self.light, self.camera.intrinsics.fx / cam_z)
         lit = AMBIENT + (DIFFUSE + SPECULAR) * max(self.light[2], 0.0)
@@ -214,17 +235,35 @@ class D435Sensor:
         out = cv2.multiply(cv2.LUT(rgb, self._gain_lut), cv2.merge([keep, keep, keep]), scale=1 / 255)
         h, w = rgb.shape[:2]
         dy, dx = rng.integers(0, NOISE_PAD, 2)
+        dy, dx = dy + origin[1], dx + origin[0]   # a window takes the full frame's noise at its own pixels
         index = out.astype(np.uint16)
         index <<= 8
         index |= self._noise[dy:dy + h, dx:dx + w]
         return np.take(self._noise_lut, index)
 
-    def _depth(self, depth: np.ndarray, seg: np.ndarray, objects: dict, rng) -> np.ndarray:
+    def _noise_field(self, rng, shape: tuple[int, int], origin: tuple[int, int]) -> np.ndarray:
+        """The depth noise (unit variance before _norm) at the `shape` pixels from `origin`: the full
+        frame's coarse field is drawn (the same draws whatever the window) and only the part under
+        the window, two coarse cells more each side for the bicubic kernel, is upsampled."""
         k = self.camera.intrinsics
-        h, w = depth.shape
         g = DEPTH_NOISE_GRID
-        coarse = rng.standard_normal((h // g + 2, w // g + 2), dtype=np.float32)
-        field = cv2.resize(coarse, (w + 2 * g, h + 2 * g), interpolation=cv2.INTER_CUBIC)[g:g + h, g:g + w]
+        coarse = rng.standard_normal((k.height // g + 2, k.width // g + 2), dtype=np.float32)
+        h, w = shape
+        if (h, w) == (k.height, k.width):
+            return cv2.resize(coarse, (k.width + 2 * g, k.height + 2 * g), interpolation=cv2.INTER_CUBIC)[g:g + h, g:g + w]
+        # frame pixel x is pixel x + g of the full upsampling, which samples coarse x at (x + g + 0.5) / g - 0.5
+        (u0, v0), pad = origin, 2
+        c0, r0 = max(0, u0 // g - pad), max(0, v0 // g - pad)
+        c1 = min(coarse.shape[1], (u0 + w) // g + 2 + pad)
+        r1 = min(coarse.shape[0], (v0 + h) // g + 2 + pad)
+        big = cv2.resize(coarse[r0:r1, c0:c1], ((c1 - c0) * g, (r1 - r0) * g), interpolation=cv2.INTER_CUBIC)
+        y, x = v0 + g - r0 * g, u0 + g - c0 * g
+        return big[y:y + h, x:x + w]
+
+    def _depth(self, depth: np.ndarray, seg: np.ndarray, objects: dict, rng, origin=(0, 0)) -> np.ndarray:
+        k = self.camera.intrinsics
+        g = DEPTH_NOISE_GRID
+        field = self._noise_field(rng, depth.shape, origin)
         if self._norm is None:   # bicubic upsampling lowers the variance: measured once, restored
             big = cv2.resize(np.random.default_rng(1).standard_normal((256, 256)).astype(np.float32),
                              (256 * g, 256 * g), interpolation=cv2.INTER_CUBIC)
@@ -233,12 +272,13 @@ class D435Sensor:
         units = depth * np.float32(1 / DEPTH_UNIT_M) + depth * depth * field * scale   # Z + Z^2 x rms/Z^2 x n
         hole = occlusion_band(depth, k.fx) | (depth > FAR_RETURN_M)
         if seg is not None:
-            hole |= self._metal_lids(depth, seg, objects)
+            hole |= self._metal_lids(depth, seg, objects, origin)
         units[hole] = 0.0
         return np.rint(units, out=units) * np.float32(DEPTH_UNIT_M)
 
-    def _metal_lids(self, depth: np.ndarray, seg: np.ndarray, objects: dict) -> np.ndarray:
-        """Pixels on the lids of `objects` (those of METAL_LIDS in the scene)."""
+    def _metal_lids(self, depth: np.ndarray, seg: np.ndarray, objects: dict, origin=(0, 0)) -> np.ndarray:
+        """Pixels on the lids of `objects` (those of METAL_LIDS in the scene); `depth` and `seg`
+        start at pixel `origin` of the frame."""
         hole = np.zeros(depth.shape, bool)
         cam = self.camera
         k = cam.intrinsics
@@ -247,7 +287,8 @@ class D435Sensor:
             if not vs.size:
                 continue
             z = depth[vs, us]
-            pts_cam = np.stack([(us - k.cx) / k.fx * z, (vs - k.cy) / k.fy * z, z, np.ones_like(z)])
+            fu, fv = us + origin[0], vs + origin[1]
+            pts_cam = np.stack([(fu - k.cx) / k.fx * z, (fv - k.cy) / k.fy * z, z, np.ones_like(z)])
             pts = (cam.pose @ pts_cam)[:3]
             pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
             rot = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)

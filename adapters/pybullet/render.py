@@ -3,6 +3,12 @@
 The overhead frame's projection is built from the D435 intrinsics scaled to [camera] width/height,
 so pixels map to the table through the same CameraModel the policies use. Depth is converted from
 the OpenGL buffer to metres along the optical axis.
+
+A `window` (u0, v0, u1, v1) renders only those pixels of the overhead frame: the projection is the
+full frame's with its window narrowed to that sub-rectangle of the image plane (an off-centre
+frustum), so each pixel of the window sees what the same pixel of the full frame sees (TinyRenderer's
+cost is per pixel: a window of 55% of the frame costs about 60% of its time, measured). What the
+world puts around it: world.py, `[camera] render`.
 """
 
 from __future__ import annotations
@@ -19,6 +25,32 @@ NEAR_M, FAR_M = 0.1, 3.0
 VERIFY_DISTANCE_M = 0.35
 TIP_BAND_M = 0.02   # the scan reaches this far above the fingertips: a ball pulled up into curled soft
                     # fingers shows there; the fingers themselves stay under the 40-px blob size
+
+
+Window = tuple[int, int, int, int]   # (u0, v0, u1, v1): pixel columns u0..u1-1, rows v0..v1-1
+
+
+def window_size(camera: CameraModel, window: Window | None) -> tuple[int, int]:
+    k = camera.intrinsics
+    if window is None:
+        return k.width, k.height
+    u0, v0, u1, v1 = window
+    return u1 - u0, v1 - v0
+
+
+def window_projection(proj, width: int, height: int, window: Window) -> list[float]:
+    """The OpenGL projection (16 floats, column-major, as pybullet gives and takes them) of the
+    sub-rectangle `window` of a `width` x `height` frame whose projection is `proj`: the clip
+    coordinates' x and y mapped so that the window's edges land on -1 and +1 (image row 0 is NDC
+    y = +1), depth untouched; an off-centre frustum through the same pixel centres."""
+    u0, v0, u1, v1 = window
+    xa, xb = -1 + 2 * u0 / width, -1 + 2 * u1 / width    # the window's edges in the full frame's NDC
+    ya, yb = 1 - 2 * v1 / height, 1 - 2 * v0 / height
+    narrow = np.eye(4)
+    narrow[0, 0], narrow[0, 3] = 2 / (xb - xa), -(xb + xa) / (xb - xa)
+    narrow[1, 1], narrow[1, 3] = 2 / (yb - ya), -(yb + ya) / (yb - ya)
+    full = np.asarray(proj, dtype=np.float64).reshape(4, 4).T   # column-major -> row-major
+    return (narrow @ full).T.ravel().tolist()
 
 
 class Renderer:
@@ -51,31 +83,36 @@ class Renderer:
         return out
 
     @staticmethod
-    def _overhead_matrices(camera: CameraModel):
+    def _overhead_matrices(camera: CameraModel, window: Window | None = None):
         k = camera.intrinsics
         pose = camera.pose
         eye = pose[:3, 3]
         view = p.computeViewMatrix(eye.tolist(), (eye + pose[:3, 2]).tolist(), (-pose[:3, 1]).tolist())
         vfov = math.degrees(2 * math.atan(k.height / 2 / k.fy))
         aspect = (k.width * k.fy) / (k.height * k.fx)
-        return view, p.computeProjectionMatrixFOV(vfov, aspect, NEAR_M, FAR_M)
+        proj = p.computeProjectionMatrixFOV(vfov, aspect, NEAR_M, FAR_M)
+        if window is not None:
+            proj = window_projection(proj, k.width, k.height, window)
+        return view, proj
 
-    def overhead(self, camera: CameraModel, light: dict | None = None, mask: bool = False):
+    def overhead(self, camera: CameraModel, light: dict | None = None, mask: bool = False,
+                 window: Window | None = None):
         """(rgb, depth) of the overhead frame; with `light`, getCameraImage's light keywords; with
-        `mask`, also the body id per pixel (-1: nothing)."""
-        k = camera.intrinsics
-        rgb, buf, *seg = self._render(k.width, k.height, *self._overhead_matrices(camera), light=light, mask=mask)
+        `mask`, also the body id per pixel (-1: nothing); with `window` (u0, v0, u1, v1), only
+        those pixels of it (arrays v1 - v0 by u1 - u0)."""
+        w, h = window_size(camera, window)
+        rgb, buf, *seg = self._render(w, h, *self._overhead_matrices(camera, window), light=light, mask=mask)
         depth = FAR_M * NEAR_M / (FAR_M - (FAR_M - NEAR_M) * buf)
         return (rgb, depth.astype(np.float32), *seg)
 
-    def segmentation(self, camera: CameraModel) -> np.ndarray:
+    def segmentation(self, camera: CameraModel, window: Window | None = None) -> np.ndarray:
         """Body id per pixel of the overhead frame (-1: nothing), for ground truth only: rendered
-        separately so the ordinary frame keeps skipping the mask."""
-        k = camera.intrinsics
-        view, proj = self._overhead_matrices(camera)
-        _, _, _, _, seg = p.getCameraImage(k.width, k.height, view, proj, renderer=self.renderer, shadow=0,
+        separately so the ordinary frame keeps skipping the mask; with `window`, only those pixels."""
+        w, h = window_size(camera, window)
+        view, proj = self._overhead_matrices(camera, window)
+        _, _, _, _, seg = p.getCameraImage(w, h, view, proj, renderer=self.renderer, shadow=0,
                                            physicsClientId=self.client)
-        seg = np.asarray(seg, dtype=np.int32).reshape(k.height, k.width)
+        seg = np.asarray(seg, dtype=np.int32).reshape(h, w)
         return np.where(seg < 0, -1, seg & ((1 << 24) - 1))   # drop the link index pybullet packs above bit 24
 
     def upward(self, tip, yaw: float, px: int, view_m: float, below_m: float, scan_px: int = 48) -> np.ndarray:

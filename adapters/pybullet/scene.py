@@ -41,13 +41,32 @@ class Scene:
 
     def build(self, client: int) -> None:
         """The static cell: table, pick bin, place bin."""
-        w = self.wcfg
         self.client = client
+        self.pick_bin, self.place_bin = self.build_static(client)
+        self.factory = bodies.BodyFactory(client, self.wcfg.object_friction)
+
+    def build_static(self, client: int) -> tuple[int, int]:
+        """The table and both bins in `client` (the cell's own, or the empty cell a windowed render
+        is placed into: world.py); (pick bin, place bin)."""
+        w = self.wcfg
         bodies.build_table(client)
-        self.pick_bin = bodies.build_bin(client, (0.0, 0.0), self.inner, self.wall_h, (0.97, 0.97, 0.97), w.bin_friction)
-        self.place_bin = bodies.build_bin(client, self.place_xy, bodies.PLACE_BIN_INNER, self.wall_h,
-                                          (0.15, 0.3, 0.85), w.bin_friction)
-        self.factory = bodies.BodyFactory(client, w.object_friction)
+        pick = bodies.build_bin(client, (0.0, 0.0), self.inner, self.wall_h, (0.97, 0.97, 0.97), w.bin_friction)
+        place = bodies.build_bin(client, self.place_xy, bodies.PLACE_BIN_INNER, self.wall_h,
+                                 (0.15, 0.3, 0.85), w.bin_friction)
+        return pick, place
+
+    def bin_outline(self, camera: CameraModel) -> tuple[int, int, int, int]:
+        """Pixel bounds (u0, v0, u1, v1, not clipped to the frame) of the whole pick bin, its walls'
+        outer faces from the table to their tops."""
+        ox, oy = self.inner[0] / 2 + bodies.BIN_WALL_T, self.inner[1] / 2 + bodies.BIN_WALL_T
+        us, vs = [], []
+        for x in (-ox, ox):
+            for y in (-oy, oy):
+                for z in (-0.01, self.wall_h):
+                    u, v, _ = camera.table_to_pixel(x, y, z)
+                    us.append(u)
+                    vs.append(v)
+        return int(math.floor(min(us))), int(math.floor(min(vs))), int(math.ceil(max(us))) + 1, int(math.ceil(max(vs))) + 1
 
     # ------------------------------------------------------------ the pile
     def populate(self, seed: int, specs: list[ObjectSpec], num_objects: int) -> None:

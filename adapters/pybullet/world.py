@@ -6,11 +6,18 @@ the bins and the objects in them), the tool (tool.py: the mounted gripper and it
 execution error) and the cameras (render.py, through the CameraModel the policies use; with
 `[camera] model = "d435"` the overhead frame passes through the simulated D435, camera_model.py).
 
+With `[camera] render = "roi"` (the default) a capture renders only the objects and only in the
+region of interest — the bin's floor (`bin_region`, all the policies look at) with `[camera]
+roi_margin_px` around it (every dataset crop lies inside) and the bin's walls — and joins them by
+depth with the empty cell's frame, rendered once (roi.py: why, and what differs). Inside the region
+the frame is the full render's; `render = "full"` renders the whole frame every capture.
+
     world = PybulletWorld(cfg.world, cfg.context); world.open(); world.mount(gripper); world.new_scene(seed=3)
 """
 
 from __future__ import annotations
 
+import math
 import shutil
 import tempfile
 from typing import Any
@@ -24,13 +31,18 @@ from adapters.core.config import CellContext
 from adapters.core.values import Motion, ObjectTruth, Observation, ToolTarget
 from adapters.pybullet.config import PybulletWorldConfig
 from adapters.pybullet.objects import ObjectSpec, resolve_set, set_members
-from adapters.pybullet.render import Renderer
+from adapters.pybullet.render import Renderer, Window
+from adapters.pybullet.roi import EmptyCell, LayeredRenderer, ObjectCopies, placed
 from adapters.pybullet.scene import Scene
 from adapters.pybullet.scene_truth import scene_truth
 from adapters.pybullet.tool import Tool
 
 WALL_CLEARANCE_M = 0.015          # least kept between an open finger and a bin wall
 WALL_CLEARANCE_SIGMAS = 1.5       # ... or this many standard deviations of the arm's position error
+ROI_GRID = 4                      # the region's corners lie on multiples of this: the D435's shadow and
+                                  # depth-noise grids (camera_model.py), so its draws land on the same pixels
+REFERENCE_WIDTH = 1280            # [camera] roi_margin_px is in pixels at this frame width
+
 
 
 class PybulletWorld(World, SceneOracle, NamedObjects):
@@ -49,6 +61,12 @@ class PybulletWorld(World, SceneOracle, NamedObjects):
         self.client: int | None = None
         self.scene = Scene(self.wcfg, self.step)
         self.tool = Tool(self.wcfg, self.scene)
+        self.render = cam.render
+        self.roi_margin_px = cam.roi_margin_px
+        self.window: Window | None = None      # the pixels a capture renders (render = "roi"); None: all
+        self._empty: EmptyCell | None = None
+        self._copies: ObjectCopies | None = None
+        self._layers: LayeredRenderer | None = None
         self._frame = 0
         self._truth: dict[str, Any] = {}
 
@@ -79,6 +97,12 @@ class PybulletWorld(World, SceneOracle, NamedObjects):
 
             self._texture_dir = tempfile.mkdtemp(prefix="graspcell-textures-")
             self.sensor = D435Sensor(self.camera, c, self._texture_dir)
+        if self.render == "roi":
+            self.window = self.roi_window()
+            if self.window is not None:
+                self._empty = EmptyCell(self.scene, w, self._texture_dir)
+                self._copies = ObjectCopies(w, self._texture_dir)
+                self._layers = LayeredRenderer(self._empty, self._copies)
 
     def close(self) -> None:
         if self.client is not None:
@@ -87,6 +111,11 @@ class PybulletWorld(World, SceneOracle, NamedObjects):
             self.tool.bodies.clear()
             self.scene.objects.clear()
             self.sensor = None
+        if self._empty is not None:
+            self._empty.close()
+            self._copies.close()
+            self._empty = self._copies = self._layers = None
+            self.window = None
         if self._texture_dir is not None:
             shutil.rmtree(self._texture_dir, ignore_errors=True)
             self._texture_dir = None
@@ -114,16 +143,45 @@ class PybulletWorld(World, SceneOracle, NamedObjects):
 
     # ------------------------------------------------------------ camera
     def capture(self) -> Observation:
+        win = self.window
+        renderer = self.renderer
+        if win is not None:   # the objects' layer (roi.py)
+            self._copies.sync(self.client, self.scene.objects, dressed=self.sensor is not None)
+            renderer = self._layers
         if self.sensor is None:
-            rgb, depth = self.renderer.overhead(self.camera)
+            rgb, depth = renderer.overhead(self.camera, window=win)
+            if win is not None:
+                around = self._empty.frame(self.camera)
+                rgb, depth = placed(around[0], rgb, win), placed(around[1], depth, win)
             self._true_depth = depth
         else:
-            self.sensor.dress(self.scene.objects, self.scene.pick_bin)
-            rgb, depth = self.sensor.capture(self.renderer, self.scene.objects)
-            self._true_depth = self.sensor.true_depth
+            if win is None:
+                self.sensor.dress(self.scene.objects, self.scene.pick_bin)
+            rgb, depth = self.sensor.capture(renderer, self.scene.objects, win)
+            true_depth = self.sensor.true_depth
+            if win is not None:
+                around = self._empty.sensed(self.sensor)
+                rgb, depth, true_depth = (placed(a, b, win) for a, b in zip(around, (rgb, depth, true_depth)))
+            self._true_depth = true_depth
         self._frame += 1
         return Observation(rgb, depth, self.camera, self.bin_region(), self._frame, self._open_span_px(),
                            gripper=self.gripper.profile if self.gripper is not None else None)
+
+    def roi_window(self) -> Window | None:
+        """What `render = "roi"` renders: the bin region with [camera] roi_margin_px (scaled to the
+        frame's width) around it and the whole bin, its corners on ROI_GRID, clipped to the frame;
+        None when that is the whole frame."""
+        k = self.camera.intrinsics
+        m = int(math.ceil(self.roi_margin_px * k.width / REFERENCE_WIDTH))
+        r, b = self.bin_region(), self.scene.bin_outline(self.camera)
+        u0, v0 = min(r[0] - m, b[0]), min(r[1] - m, b[1])
+        u1, v1 = max(r[2] + m, b[2]), max(r[3] + m, b[3])
+        g = ROI_GRID
+        u0, v0 = max(0, u0 // g * g), max(0, v0 // g * g)
+        u1, v1 = min(k.width, -(-u1 // g) * g), min(k.height, -(-v1 // g) * g)
+        if (u0, v0, u1, v1) == (0, 0, k.width, k.height):
+            return None
+        return u0, v0, u1, v1
 
     def _open_span_px(self) -> float | None:
         """The open fingers' outer extent along the closing direction, in pixels at the bin floor."""

@@ -237,6 +237,12 @@ def build_config(raw: dict[str, Any], source: str, overridden: dict[str, str] | 
             raise type(exc)(_where(source, overridden, f"{name}.type") + str(exc)) from None
         sections[name] = _validate(model, body, name, source, overridden)
     given = frozenset(f"{name}.{key}" for name, body in raw.items() for key in body)
+    camera, collect = sections["camera"], sections["collect"]
+    if camera.render == "roi" and collect.crop_px > 2 * camera.roi_margin_px:
+        raise ConfigError(_where(source, overridden, "camera.roi_margin_px") +
+                          f"camera.roi_margin_px: {camera.roi_margin_px} is less than half of collect.crop_px "
+                          f"({collect.crop_px}): crops near the bin walls would reach past the rendered region "
+                          "(raise it, or camera.render = \"full\")")
     return Config(**sections, source=source, overrides=tuple(overridden.values()), given=given)
 
 
