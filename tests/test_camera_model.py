@@ -20,10 +20,11 @@ from tests.sim_support import sim_config
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def world(model: str = "d435", objects: str = "ycb_l2", width: int = 640, height: int = 360):
+def world(model: str = "d435", objects: str = "ycb_l2", width: int = 640, height: int = 360, render: str = "roi"):
     from adapters.pybullet.world import PybulletWorld
 
-    cfg = sim_config("rg6", objects, camera={"width": width, "height": height, "model": model}, task={"num_objects": 1})
+    cfg = sim_config("rg6", objects, camera={"width": width, "height": height, "model": model, "render": render},
+                     task={"num_objects": 1})
     w = PybulletWorld(cfg.world, cfg.context)
     w.open()
     return w
@@ -95,7 +96,8 @@ def test_holes_appear_beside_a_box_on_the_side_the_right_imager_cannot_see():
 def test_the_ideal_camera_gives_todays_render_exactly():
     import pybullet as p
 
-    w = world("ideal", objects="ycb_l1")
+    # the whole frame's render; the region-of-interest render against it: tests/test_render_roi.py
+    w = world("ideal", objects="ycb_l1", render="full")
     try:
         w.new_scene(5)
         obs = w.capture()
