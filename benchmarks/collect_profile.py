@@ -3,6 +3,7 @@ calls of that state: rendering in observe and verify, physics in the motions), t
 recorder (crop and PNG) and the writer (journal, fsync, Parquet), on the preset's own cell.
 
     .venv/bin/python benchmarks/collect_profile.py --preset 4Finger-SoftRigid-5K --attempts 200
+    .venv/bin/python benchmarks/collect_profile.py --set camera.render=full --out /tmp/full.json
 
 The cell runs through the session `graspcell collect` uses (collect_lib.run_cell), one worker in
 this process; a listener stamps every transition (the time a state took is from entering it to
@@ -81,9 +82,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--preset", default="4Finger-SoftRigid-5K")
     ap.add_argument("--attempts", type=int, default=200)
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="config overrides, e.g. --set camera.render=full")
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args()
-    cfg = load_config(preset_path(args.preset), [f"collect.attempts={args.attempts}", "log.level=warning"])
+    cfg = load_config(preset_path(args.preset), [f"collect.attempts={args.attempts}", "log.level=warning",
+                                                 *args.overrides])
     timer = PhaseTimer()
     writer_s = [0.0]
     world_calls: dict[str, float] = {}
@@ -121,7 +125,7 @@ def main() -> None:
     total = sum(states.values())
     rows = [{"part": k, "seconds": round(v, 3), "share": round(v / wall, 4),
              "ms_per_attempt": round(1000 * v / max(1, attempts), 2)} for k, v in parts.items()]
-    print(f"{args.preset}: {attempts} attempts in {wall:.1f} s = {60 * attempts / wall:.0f} attempts/min "
+    print(f"{args.preset} {' '.join(args.overrides)}: {attempts} attempts in {wall:.1f} s = {60 * attempts / wall:.0f} attempts/min "
           f"(CPU {cpu:.1f} s; load {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs)")
     for r in rows:
         print(f"  {r['part']:34} {r['ms_per_attempt']:8.1f} ms/attempt  {100 * r['share']:5.1f}%")
@@ -129,6 +133,7 @@ def main() -> None:
           "calls are inside them)")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"schema": "graspcell.bench.collect_profile/1", "preset": args.preset,
+                                    "overrides": args.overrides,
                                     "attempts": attempts, "wall_s": round(wall, 2), "cpu_s": round(cpu, 2),
                                     "attempts_per_min": round(60 * attempts / wall, 1), "rows": rows,
                                     "load": os.getloadavg()[0], "cpu": platform.processor() or platform.machine()},

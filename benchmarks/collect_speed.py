@@ -3,6 +3,8 @@ and of each worker, as the dataset grows.
 
     .venv/bin/python benchmarks/collect_speed.py                      # scripted cell, 500 and 5000 attempts
     .venv/bin/python benchmarks/collect_speed.py --world pybullet --counts 200 --workers 1 2
+    .venv/bin/python benchmarks/collect_speed.py --world pybullet --counts 1000 --workers 2 \
+        --compare camera.render=full,roi --out benchmarks/results/collect_speed_roi.json   # before / after
 
 Each run is a real `graspcell collect --workers K` process (a recorder plus K spawned workers); this
 script samples the RSS of the recorder and of its workers every 0.1 s with psutil, and the dataset's
@@ -51,10 +53,11 @@ def rows_now(out: Path) -> int:
     return counted + sum(1 for m in ATTEMPT_ID.finditer(journal) if int(m.group(1)) >= counted)
 
 
-def run_once(world: str, workers: int, attempts: int, seed: int, overrides: list[str] = ()) -> dict:
+def run_once(world: str, workers: int, attempts: int, seed: int, overrides: list[str] = (),
+             preset: str = "2Finger-RigidSoft-5K") -> dict:
     out = Path(tempfile.mkdtemp(prefix="collect-bench-")) / "d"
     world_args = SCRIPTED if world == "scripted" else []
-    cmd = [sys.executable, "-m", "controller.cli", "collect", "--preset", "2Finger-RigidSoft-5K",
+    cmd = [sys.executable, "-m", "controller.cli", "collect", "--preset", preset,
            "--attempts", str(attempts), "--out", str(out), "--workers", str(workers), "--no-progress",
            "--log-level", "warning", "--set", f"cell.seed={seed}", *world_args,
            *[f"--set={o}" for o in overrides]]
@@ -122,23 +125,37 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="passed to graspcell collect, e.g. --set camera.width=640 --set camera.height=360")
+    ap.add_argument("--preset", default="2Finger-RigidSoft-5K")
+    ap.add_argument("--compare", metavar="KEY=V1,V2", default=None,
+                    help="every run once per value, in turn (e.g. camera.render=full,roi: before and after in one command)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "collect_speed.json"))
     args = ap.parse_args()
+    variants: list[str | None] = [None]
+    if args.compare:
+        key, _, values = args.compare.partition("=")
+        variants = [f"{key}={v}" for v in values.split(",")]
+    load_at_start = [round(x, 2) for x in os.getloadavg()]
     runs = []
     for attempts in args.counts:
         for workers in args.workers:
-            r = run_once(args.world, workers, attempts, args.seed, args.overrides)
-            runs.append(r)
-            print(f"{r['world']:<9} workers={workers} attempts={attempts:>5}: steady {r['steady_per_min']} /min, "
-                  f"overall {r['overall_per_min']} /min (wall {r['wall_s']} s, first row {r['first_row_s']} s); "
-                  f"CPU s/attempt recorder {r['cpu_s_per_attempt_recorder']}, workers {r['cpu_s_per_attempt_workers']}; "
-              f"peak RSS recorder {r['peak_rss_recorder_mib']} MiB, workers {r['peak_rss_workers_mib']} MiB",
-                  flush=True)
-    by = {(r["attempts"], r["workers"]): r for r in runs}
+            for variant in variants:
+                r = run_once(args.world, workers, attempts, args.seed, [*args.overrides, *([variant] if variant else [])],
+                             args.preset)
+                r["variant"] = variant
+                r["load_avg_after"] = [round(x, 2) for x in os.getloadavg()]
+                runs.append(r)
+                print(f"{r['world']:<9} {variant or ''} workers={workers} attempts={attempts:>5}: steady {r['steady_per_min']} /min, "
+                      f"overall {r['overall_per_min']} /min (wall {r['wall_s']} s, first row {r['first_row_s']} s); "
+                      f"CPU s/attempt recorder {r['cpu_s_per_attempt_recorder']}, workers {r['cpu_s_per_attempt_workers']}; "
+                      f"peak RSS recorder {r['peak_rss_recorder_mib']} MiB, workers {r['peak_rss_workers_mib']} MiB",
+                      flush=True)
+    by = {(r["attempts"], r["workers"]): r for r in runs if r["variant"] == variants[-1]}
     scaling = {str(n): round(by[(n, 2)]["steady_per_min"] / by[(n, 1)]["steady_per_min"], 2)
                for n in args.counts if (n, 1) in by and (n, 2) in by
                and by[(n, 1)]["steady_per_min"] and by[(n, 2)]["steady_per_min"]}
-    doc = {"benchmark": "collect_speed", "world": args.world, "seed": args.seed, "overrides": args.overrides,
+    doc = {"benchmark": "collect_speed", "world": args.world, "preset": args.preset, "seed": args.seed,
+           "overrides": args.overrides, "compare": args.compare, "command": " ".join(sys.argv),
+           "load_avg_at_start": load_at_start,
            "cpus": os.cpu_count(),
            "load_avg_at_end": [round(x, 2) for x in os.getloadavg()], "python": platform.python_version(),
            "runs": runs, "scaling_2_over_1": scaling}
