@@ -67,7 +67,8 @@ class Renderer:
                 raise RuntimeError("the EGL renderer plugin did not load; use world.renderer = \"tiny\"")
             self.renderer = p.ER_BULLET_HARDWARE_OPENGL
 
-    def _render(self, w: int, h: int, view, proj, light: dict | None = None, mask: bool = False):
+    def _render(self, w: int, h: int, view, proj, light: dict | None = None, mask: bool = False,
+                contiguous: bool = False):
         kw = dict(light or {})
         if not mask:
             kw["flags"] = p.ER_NO_SEGMENTATION_MASK
@@ -75,7 +76,7 @@ class Renderer:
                                                   physicsClientId=self.client, **kw)
         rgba = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)
         # the camera model wants a contiguous frame: cvtColor copies one ~5x faster than numpy does
-        rgb = rgba[:, :, :3] if light is None else cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)
+        rgb = rgba[:, :, :3] if light is None and not contiguous else cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)
         out = rgb, np.asarray(depth, dtype=np.float32).reshape(h, w)
         if mask:   # the mask comes with the same render at no measurable cost
             seg = np.asarray(seg, dtype=np.int32).reshape(h, w)
@@ -96,12 +97,14 @@ class Renderer:
         return view, proj
 
     def overhead(self, camera: CameraModel, light: dict | None = None, mask: bool = False,
-                 window: Window | None = None):
+                 window: Window | None = None, contiguous: bool = False):
         """(rgb, depth) of the overhead frame; with `light`, getCameraImage's light keywords; with
         `mask`, also the body id per pixel (-1: nothing); with `window` (u0, v0, u1, v1), only
-        those pixels of it (arrays v1 - v0 by u1 - u0)."""
+        those pixels of it (arrays v1 - v0 by u1 - u0); `contiguous`: rgb in an array of its own
+        (else, without `light`, a view of the RGBA buffer)."""
         w, h = window_size(camera, window)
-        rgb, buf, *seg = self._render(w, h, *self._overhead_matrices(camera, window), light=light, mask=mask)
+        rgb, buf, *seg = self._render(w, h, *self._overhead_matrices(camera, window), light=light, mask=mask,
+                                      contiguous=contiguous)
         depth = FAR_M * NEAR_M / (FAR_M - (FAR_M - NEAR_M) * buf)
         return (rgb, depth.astype(np.float32), *seg)
 

@@ -23,6 +23,7 @@ the tool; it is at home, out of the overhead frame, whenever a frame is taken.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pybullet as p
 
@@ -140,10 +141,13 @@ class LayeredRenderer:
         k = camera.intrinsics
         u0, v0, u1, v1 = window if window is not None else (0, 0, k.width, k.height)
         bg_rgb, bg_depth, bg_seg = (a[v0:v1, u0:u1] for a in self.empty.frame(camera, light))
-        rgb, depth, *seg = self.objects.renderer.overhead(camera, light=light, mask=mask, window=window)
-        nearer = depth < bg_depth   # the z-buffer's test; where nothing is drawn the depth is the far plane's
-        out = (np.where(nearer[:, :, None], rgb, bg_rgb), np.where(nearer, depth, bg_depth))
+        rgb, depth, *seg = self.objects.renderer.overhead(camera, light=light, mask=mask, window=window, contiguous=True)
+        # the z-buffer's test; where no object is drawn the depth is the far plane's (cv2: a tenth of numpy's time)
+        nearer = cv2.compare(depth, bg_depth, cv2.CMP_LT)
+        out_rgb = bg_rgb.copy()
+        cv2.copyTo(rgb, nearer, out_rgb)
+        out = (out_rgb, cv2.min(depth, bg_depth))
         if mask:
             ids = self.objects.to_cell[np.clip(seg[0], -1, len(self.objects.to_cell) - 1)]
-            out += (np.where(nearer, ids, bg_seg),)
+            out += (np.where(nearer.astype(bool), ids, bg_seg),)
         return out
