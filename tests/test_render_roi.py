@@ -122,3 +122,14 @@ def test_a_collecting_cycle_gets_the_same_labels_and_crops_with_both_renders():
     for a, b in zip(roi, full):
         assert (a["u"], a["v"], a["angle"], a["label"], a["outcome"]) == (b["u"], b["v"], b["angle"], b["label"], b["outcome"])
         assert np.abs(decode_crop(a["crop_png"]).astype(int) - decode_crop(b["crop_png"]).astype(int)).max() <= 1
+
+
+def test_the_ground_truth_segmentation_is_the_full_renders():
+    # seed 3's pile has a box over the left wall, past the window: the whole frame is rendered then
+    w = world("roi", seed=None)
+    try:
+        for seed in (3, 4):
+            w.new_scene(seed)
+            assert np.array_equal(w.segmentation(), w.renderer.segmentation(w.camera))
+    finally:
+        w.close()

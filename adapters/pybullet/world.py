@@ -234,7 +234,26 @@ class PybulletWorld(World, SceneOracle, NamedObjects):
         return set_members(objects)
 
     def scene_truth(self) -> tuple[ObjectTruth, ...]:
-        return scene_truth(self.scene.objects, self.renderer.segmentation(self.camera), self.camera, self.client)
+        return scene_truth(self.scene.objects, self.segmentation(), self.camera, self.client)
+
+    def segmentation(self) -> np.ndarray:
+        """Body id per pixel of the overhead frame (-1: nothing), for ground truth. With `render =
+        "roi"` from the layers as the frame is (roi.py), unless an object reaches the rendered
+        window's edge inside the frame: what of it lies past the edge counts in its truth (its
+        centre, its sides, how much shows), so then the whole frame is rendered."""
+        win = self.window
+        if win is None:
+            return self.renderer.segmentation(self.camera)
+        self._copies.sync(self.client, self.scene.objects, dressed=False)
+        _, _, part = self._layers.overhead(self.camera, mask=True, window=win)
+        k = self.camera.intrinsics
+        u0, v0, u1, v1 = win
+        edges = [part[:, 0] if u0 > 0 else None, part[:, -1] if u1 < k.width else None,
+                 part[0, :] if v0 > 0 else None, part[-1, :] if v1 < k.height else None]
+        objects = np.fromiter(self.scene.objects, np.int64, len(self.scene.objects))
+        if any(e is not None and np.isin(e, objects).any() for e in edges):
+            return self.renderer.segmentation(self.camera)
+        return placed(self._empty.frame(self.camera)[2], part, win)
 
     def true_depth(self) -> np.ndarray | None:
         return self._true_depth
