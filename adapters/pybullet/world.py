@@ -44,7 +44,6 @@ ROI_GRID = 4                      # the region's corners lie on multiples of thi
 REFERENCE_WIDTH = 1280            # [camera] roi_margin_px is in pixels at this frame width
 
 
-
 class PybulletWorld(World, SceneOracle, NamedObjects):
     backend = "pybullet"
 
