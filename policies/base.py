@@ -31,7 +31,12 @@ class Push:
     """A straight push with the closed fingers, in image pixels: the fingertips go down at (u, v),
     `height_m` above the bin floor, and travel `length_m` (on the table) in the image direction
     `angle` (radians in [0, 2 pi), from +u towards +v: the way they move). `reason` says why the rule
-    chose it (`wall`, `corner`, `too_wide`, ...); `object` names what it pushes where that is known."""
+    chose it (`wall`, `corner`, `too_wide`, ...); `object` names what it pushes where that is known.
+
+    `press` (press and drag): the fingertips go down onto what lies under (u, v) until the force
+    passes the world's press force, sink a few mm more and travel at that height, dragging the object
+    by friction (what frees a ball pressed into a corner, where no start fits between it and the
+    walls); `height_m` is then only the lowest they may go."""
 
     u: float
     v: float
@@ -41,6 +46,7 @@ class Push:
     score: float = 0.0
     reason: str = ""
     object: str | None = None
+    press: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "angle", self.angle % (2 * math.pi))
@@ -49,7 +55,8 @@ class Push:
 def push_target(push: Push, observation: Observation) -> PushTarget:
     """Where the tool goes for `push`: the table point under its start pixel (on the bin floor, so
     that the start need not lie on anything), `height_m` above the floor, moving along the table
-    direction of its image angle."""
+    direction of its image angle. A press push keeps `press`: its z is then the floor clearance it
+    may go down to (`height_m` above the floor), not the height it travels at."""
     cam = observation.camera
     depth = None
     if observation.depth is not None:
@@ -58,7 +65,8 @@ def push_target(push: Push, observation: Observation) -> PushTarget:
     if depth is None:
         depth = float(cam.pose[2, 3])
     x, y, floor_z = cam.pixel_to_table(push.u, push.v, depth)
-    return PushTarget(x, y, max(floor_z, 0.0) + push.height_m, cam.image_direction_to_yaw(push.angle), push.length_m)
+    return PushTarget(x, y, max(floor_z, 0.0) + push.height_m, cam.image_direction_to_yaw(push.angle), push.length_m,
+                      push.press)
 
 
 class PushRule(ABC):

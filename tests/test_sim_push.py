@@ -161,3 +161,42 @@ def test_the_same_seed_gives_the_same_push():
     assert left == 5 - len(truth["left_bin"])
     assert frozen == {}                                  # everything is simulated again after a push
     assert _seeded_push(4)[1]["execution_error"] != truth["execution_error"]
+
+
+def _wall_gaps(cfg, xy) -> tuple[float, float]:
+    hx, hy = cfg.world.bin_x_m / 2, cfg.world.bin_y_m / 2
+    return hx - abs(xy[0]), hy - abs(xy[1])
+
+
+@pytest.mark.parametrize("corner", [(1, 1), (-1, -1)])
+def test_a_press_push_drags_an_apple_out_of_a_corner(cells, corner):
+    # an apple 4.5 cm from two walls: no start for a plain push fits between it and the walls; the
+    # closed fingertips come down on its top and drag it 10 cm along the diagonal away from both
+    cfg, world, gripper = cells("omni4")
+    sx, sy = corner
+    hx, hy = cfg.world.bin_x_m / 2, cfg.world.bin_y_m / 2
+    spec = next(s for s in world.specs if s.name == "apple")
+    world.place_object(spec, (sx * (hx - 0.045), sy * (hy - 0.045)))
+    world.scene.settle(0.5, still_m_s=0.03)
+    (x0, y0, _), = world.poses()
+    motion = world.push(PushTarget(x0, y0, cfg.world.floor_clearance_m, math.atan2(-sy, -sx), 0.10, press=True))
+    truth = world.truth()
+    (x1, y1, _), = world.poses()
+    before, after = _wall_gaps(cfg, (x0, y0)), _wall_gaps(cfg, (x1, y1))
+    assert not motion.collided and truth["press"] and truth["stopped_by"] is None
+    assert truth["press_force_n"] > cfg.world.press_force_n
+    assert truth["pressed_at_z_m"] > 0.03                    # on its top, not on the floor
+    assert truth["start"][2] == pytest.approx(truth["pressed_at_z_m"] - cfg.world.press_depth_m, abs=1e-3)
+    assert all(a > b + 0.025 for a, b in zip(after, before)), (before, after)
+    assert world.tool.pos == world.tool.home_tip() and world.scene._frozen == {}
+    assert world.objects_left() == 1
+
+
+def test_a_press_push_with_nothing_under_its_start_moves_nothing(cells):
+    cfg, world, gripper = cells("omni4")
+    x0, y0, _ = _box(world, (0.15, 0.1))
+    motion = world.push(PushTarget(-0.1, -0.1, cfg.world.floor_clearance_m, math.pi, 0.10, press=True))
+    truth = world.truth()
+    assert not motion.collided and truth["moved"] == [] and truth["pressed_at_z_m"] is None
+    assert truth["start"][2] == pytest.approx(cfg.world.floor_clearance_m)   # along the floor
+    assert truth["pushed_m"] == pytest.approx(0.10)

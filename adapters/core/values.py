@@ -108,13 +108,19 @@ class ToolTarget:
 class PushTarget:
     """A straight push on the table frame: the closed fingertips go down at (x_m, y_m) to `z_m` above
     the table, travel `length_m` along the table direction `yaw_rad` (radians, [0, 2 pi): the way
-    they move, not an axis), rise and go home."""
+    they move, not an axis), rise and go home.
+
+    With `press` (press and drag) the fingertips instead go down onto what lies under the start until
+    the upward force passes the world's press force, sink a few mm more (the world's press depth) and
+    travel at that height, dragging what they press on by friction; `z_m` is then only the lowest
+    they may go (reached without contact: a push along the floor, nothing to drag)."""
 
     x_m: float
     y_m: float
     z_m: float
     yaw_rad: float
     length_m: float
+    press: bool = False
 
     @property
     def end(self) -> tuple[float, float]:

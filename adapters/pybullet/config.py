@@ -83,6 +83,16 @@ class PybulletWorldConfig(AdapterConfig):
     not the emergency stop): the real cell's `[world.arm] force_guard_n` (40 N), which its guarded
     moves, the push's included, stop at, far below the UR5's 150 N protective stop; sliding a 1 kg
     object at friction 0.8 takes 8 N, a bin wall passes it within a step or two."""
+    press_force_n: float = Field(default=15.0, gt=0, le=100)
+    """Upward force on the closed fingertips at which a press push's descent stops on the object's top
+    (a press and drag, PushTarget.press): a light touch, a tenth of the 150 N collision stop, under
+    the force that dents a soda can from above (several tens of N) or crushes a soft toy, and the
+    force at which the drag prototype (benchmarks/push_rule.py's drag rows) moved an apple, a can and a
+    sugar box 8-13 cm out of a corner by friction; the real cell's `[world.arm] press_force_n`."""
+    press_depth_m: float = Field(default=0.003, ge=0, le=0.02)
+    """How much lower than where the press force was felt the fingertips then travel: enough for the
+    soft skin and the object to stay loaded against the floor through the drag (3 mm at the skin's
+    3 kN/m adds about 9 N), little enough not to crush it; the prototype's value."""
     lift_m: float = Field(default=0.10, gt=0, le=0.5)
     """Lift above the grasp before the (closed-form) return home (the paper lifts 0.1 m)."""
     stepped_lift_m: float = Field(default=0.05, gt=0, le=0.5)

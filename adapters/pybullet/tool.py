@@ -181,8 +181,11 @@ class Tool:
         """A straight push with the fingers as they are (the cycle closed them): the free move to
         above the (missed) start, the guarded descent to the push height, the stepped push along the
         (missed) direction under the horizontal force guard, the free rise and the move home, the
-        fingers kept as they are. The jaws close across the push (push_jaw_yaw). Returns the motion
-        and its ground truth: what moved and how far, what left the bin, where the tool stopped."""
+        fingers kept as they are. The jaws close across the push (push_jaw_yaw). A press push
+        (`target.press`) descends at the push speed until the press force, sinks `press_depth_m` and
+        drags at that height under the same guard. Returns the motion and its ground truth: what
+        moved and how far, what left the bin, where the tool stopped (and, pressing, where and how
+        hard it pressed)."""
         w, scene = self.wcfg, self.scene
         scene.thaw()
         # the arm's execution error on the start and the direction; the push height is a commanded
@@ -210,25 +213,35 @@ class Tool:
         self.teleport((x, y, start_z), jaw)
         t += move_time(above, self.pos, w.descent_speed_m_s, w.tool_accel_m_s2)
         dt = w.time_step_s
-        stopped_by, stop_force, peak, pushed = None, 0.0, 0.0, 0.0
-        zz = start_z
-        while True:   # the guarded descent, as the approach's
-            zz = max(z, zz - w.descent_speed_m_s * dt)
-            self.drive((x, y, zz))
-            self.step(1)
-            t += dt
-            force = self._tool_force()
-            peak = max(peak, force)
-            if force > w.collision_force_n:
-                stopped_by, stop_force = "descent", force
-                break
-            if zz <= z:
-                break
+        stopped_by, stop_force, pushed = None, 0.0, 0.0
+        pressed_at, press_force = None, 0.0
+        if target.press:
+            # press and drag: down onto the object's top until the light press force, then a few mm
+            # lower (the skin and the object stay loaded through the drag); the floor clearance
+            # reached without contact leaves a push along the floor
+            zz, force, dt_down, peak = self._descend(x, y, start_z, z, w.press_force_n, w.push_speed_m_s)
+            t += dt_down
+            if force > w.press_force_n:
+                pressed_at, press_force = zz, force
+                low = max(z, zz - w.press_depth_m)
+                while zz > low:
+                    zz = max(low, zz - w.push_speed_m_s * dt)
+                    self.drive((x, y, zz))
+                    self.step(1)
+                    t += dt
+                    peak = max(peak, self._tool_force())
+                z = zz
+        else:
+            zz, force, dt_down, peak = self._descend(x, y, start_z, z, w.collision_force_n, w.descent_speed_m_s)
+            t += dt_down
+        if force > w.collision_force_n:
+            stopped_by, stop_force = "descent", force
         if stopped_by is None:
             for _ in range(TRAIL_STEPS):
                 self.step(1)
                 t += dt
-            # the straight push, stepped at the push speed under the arm's acceleration limit
+            # the straight push (or drag), stepped at the push speed under the arm's acceleration
+            # limit; the horizontal force guard also stops a drag that jams against a wall
             for along in trapezoid(length, w.push_speed_m_s, w.tool_accel_m_s2, dt) if length > 0 else []:
                 self.drive((x + along * c, y + along * s, z))
                 self.step(1)
@@ -267,9 +280,28 @@ class Tool:
                  "length_m": round(length, 4), "pushed_m": round(pushed, 4), "stopped_by": stopped_by,
                  "stopped_at": [round(v, 4) for v in stopped_at], "moved": moved, "left_bin": list(left),
                  "left_pick_bin": bool(left) or bool(outside)}
+        if target.press:
+            truth.update(press=True, pressed_at_z_m=None if pressed_at is None else round(pressed_at, 4),
+                         press_force_n=round(press_force, 2))
         if stopped_by is not None:
             truth["collision_force_n"] = round(stop_force, 2)
         return Motion(t, collided=stopped_by is not None, peak_force_n=peak), truth
+
+    def _descend(self, x: float, y: float, start_z: float, z: float, stop_n: float,
+                 speed: float) -> tuple[float, float, float, float]:
+        """The stepped guarded descent from `start_z` to `z` at `speed`, stopped where the upward
+        force passes `stop_n`: (where it ended, the force there, its duration, the peak force)."""
+        w = self.wcfg
+        zz, t, peak, force = start_z, 0.0, 0.0, 0.0
+        while True:
+            zz = max(z, zz - speed * w.time_step_s)
+            self.drive((x, y, zz))
+            self.step(1)
+            t += w.time_step_s
+            force = self._tool_force()
+            peak = max(peak, force)
+            if force > stop_n or zz <= z:
+                return zz, force, t, peak
 
     def _span_along(self) -> float:
         """Outer extent of the fingers as they are along the closing direction (the opening the

@@ -42,6 +42,7 @@ class ChosenPush:
             "length_m": round(p.length_m, 4), "height_m": round(p.height_m, 4),
             "x_m": round(t.x_m, 5), "y_m": round(t.y_m, 5), "z_m": round(t.z_m, 5), "yaw_rad": round(t.yaw_rad, 5),
             "score": round(float(p.score), 5), "reason": p.reason, "object": p.object,
+            "press": p.press,
         }
 
 
