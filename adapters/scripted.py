@@ -236,7 +236,8 @@ class ScriptedWorld(World, Oracle, NamedObjects, Pusher):
         return self._motion(self.cfg.home_s)
 
     def push(self, target: PushTarget) -> Motion:
-        """The next push script entry: `moved` changes the frame along the pushed corridor."""
+        """The next push script entry: `moved` changes the frame along the pushed corridor. A press
+        push (`target.press`) is scripted the same way: only its outcome is played."""
         outcome = self._push_entries[self._push_next % len(self._push_entries)]
         self._push_next += 1
         self._pushed = outcome

@@ -142,3 +142,57 @@ def test_a_dry_run_push_is_checked_and_logged_and_sends_nothing():
     assert robot.motions() == []
     assert [what for what, _, _ in world.arm.dry_moves] == ["moveL", "descent", "push", "moveL", "moveL"]
     assert not motion.collided and motion.duration_s > 0
+
+
+def test_a_press_push_stops_on_the_object_sinks_and_drags_at_that_height():
+    robot = FakeRobot()
+    top = TABLE_Z + 0.06                                 # a 6 cm ball's top under the start
+    robot.surface_z = top
+    world = world_on(robot)
+    a = world.cfg.arm
+    motion = world.push(PushTarget(0.50, -0.30, 0.008, 0.0, 0.10, press=True))
+    floor = TABLE_Z + a.floor_clearance_m
+    rot = tool_rotvec(math.pi / 2)
+    sent = [(pose, speed) for _, pose, speed, _, _ in moves(robot)]
+    above, press, sink, drag, up, home = (pose for pose, _ in sent)
+    assert [s for _, s in sent][:4] == [a.speed_m_s, a.descent_speed_m_s, a.push_speed_m_s, a.push_speed_m_s]
+    assert press == pytest.approx([0.50, -0.30, floor, *rot])        # aimed at the floor clearance ...
+    # ... stopped where the press force was felt (15 N at 4 kN/m: 3.75 mm in, within a poll), 3 mm lower
+    felt = top - a.press_force_n / robot.stiffness_n_m
+    assert sink[2] == pytest.approx(felt - a.press_depth_m, abs=0.001)
+    assert drag == pytest.approx([0.60, -0.30, sink[2], *rot])
+    assert not motion.collided and robot.pose == pytest.approx(a.home)
+    assert motion.peak_force_n < a.force_guard_n
+
+
+def test_a_press_push_with_nothing_under_it_pushes_along_the_floor():
+    robot = FakeRobot()
+    world = world_on(robot)
+    a = world.cfg.arm
+    motion = world.push(PushTarget(0.50, -0.30, 0.008, 0.0, 0.10, press=True))
+    floor = TABLE_Z + a.floor_clearance_m
+    above, press, drag, up, home = (pose for _, pose, *_ in moves(robot))
+    assert press[:3] == pytest.approx([0.50, -0.30, floor]) and drag[:3] == pytest.approx([0.60, -0.30, floor])
+    assert not motion.collided
+
+
+def test_a_press_drag_that_jams_against_a_wall_is_stopped_by_the_force_guard():
+    robot = FakeRobot()
+    robot.wall_x_m = 0.55
+    world = world_on(robot)
+    motion = world.push(PushTarget(0.50, -0.30, 0.008, 0.0, 0.10, press=True))
+    assert motion.collided and ("stopL", 10.0, False) in robot.calls
+    assert robot.pose == pytest.approx(world.cfg.arm.home)
+
+
+def test_a_press_push_with_tool_contact_stops_on_contact_and_drags_without_it():
+    robot = FakeRobot()
+    robot.polyscope = "5.11.1.108318"                    # an e-Series: tool_contact
+    robot.surface_z = TABLE_Z + 0.06
+    world = world_on(robot)
+    motion = world.push(PushTarget(0.50, -0.30, 0.008, 0.0, 0.10, press=True))
+    starts = [c for c in robot.calls if c[0] == "startContactDetection"]
+    assert len(starts) == 1                              # the press descent only
+    above, press, sink, drag, up, home = (pose for _, pose, *_ in moves(robot))
+    assert sink[2] < TABLE_Z + 0.06 and drag[0] == pytest.approx(0.60)
+    assert not motion.collided

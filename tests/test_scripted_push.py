@@ -116,3 +116,13 @@ def test_the_close_before_a_push_holds_nothing_and_meets_no_close_fault():
     world.approach(ToolTarget(0.0, 0.0, 0.0, 0.0))
     with pytest.raises(ScriptedFault, match="close"):   # the grasp's close still meets it
         gripper.grip(30.0)
+
+
+def test_a_press_push_is_scripted_like_any_other():
+    world = world_with(push_script=["moved", "collision"])
+    plain, press = PushTarget(0.05, -0.08, 0.008, 0.7, 0.10), PushTarget(0.05, -0.08, 0.008, 0.7, 0.10, press=True)
+    before = world.capture()
+    assert not world.push(press).collided
+    assert world.truth()["push"] == "moved"
+    assert changed(before, world.capture())[corridor(before, plain)].all()   # the same corridor as a plain push
+    assert world.push(press).collided

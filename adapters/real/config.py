@@ -40,6 +40,13 @@ class ArmConfig(StrictModel):
     force_guard_n: float = Field(default=40.0, gt=0, le=150.0)
     """TCP force that stops the descent: the simulator's collision stop, far below the UR's
     150 N protective stop so that the arm stops before the safety system does."""
+    press_force_n: float = Field(default=15.0, gt=0, le=40.0)
+    """TCP force at which a press push's descent (PushTarget.press: press and drag) stops on the
+    object's top: a light touch under the force guard, under what dents a can from above or crushes
+    a soft toy; the simulator's `press_force_n` (where the drag was measured at 15 N)."""
+    press_depth_m: float = Field(default=0.003, ge=0, le=0.02)
+    """How far below where the press force was felt the drag then travels (the simulator's
+    `press_depth_m`): the fingertips and the object stay loaded against the floor through it."""
     poll_s: float = Field(default=0.008, gt=0, le=0.1)
     """How often a watched move reads the TCP force and kicks the watchdog (one RTDE cycle at 125 Hz)."""
     guard: Literal["auto", "tool_contact", "force"] = "auto"

@@ -350,7 +350,8 @@ class UR5Arm:
         """The guarded descent to `pose` at the descent speed (guarded_move)."""
         return self.guarded_move(pose, self.cfg.descent_speed_m_s, "descent")
 
-    def guarded_move(self, pose: Sequence[float], speed: float, what: str = "guarded move") -> Motion:
+    def guarded_move(self, pose: Sequence[float], speed: float, what: str = "guarded move",
+                     force_n: float | None = None, contact: bool = True) -> Motion:
         """A linear move to `pose` that stops on contact: a descent onto a grasp, or a push.
 
         With `guard = "tool_contact"` the controller's own contact detection (ur-rtde's
@@ -359,23 +360,30 @@ class UR5Arm:
         is read here every `poll_s` and the move stopped with stopL above `force_guard_n`; the loop
         kicks the RTDE watchdog, so a stalled loop stops the program within 1/watchdog_hz s. A
         protective stop on the way is a collision too (the safety system's own force limit); any
-        other stop raises."""
+        other stop raises.
+
+        `force_n` stops it at that force instead of `force_guard_n` (a press's light touch);
+        `contact=False` leaves the controller's contact detection off, for a move that starts in
+        contact (a press's sink and drag: tool_contact would stop it at once), the force guard alone
+        watching it."""
         self.check_workspace(pose)
         self._check_speed(what, speed, self.cfg.accel_m_s2)
         if self.dry_run:
             return Motion(self._dry(what, pose, speed, self.cfg.accel_m_s2), collided=False, peak_force_n=0.0)
         self._command("zeroFtSensor", lambda ctl: ctl.zeroFtSensor())
-        if self.guard == "tool_contact":
+        detect = contact and self.guard == "tool_contact"
+        if detect:
             # zeros: contacts in the direction the TCP moves, whichever that is (down, or a push's)
             self._command("startContactDetection", lambda ctl: ctl.startContactDetection([0.0] * 6))
         try:
-            return self._watch(what, pose, speed, self.cfg.accel_m_s2, guarded=True)
+            return self._watch(what, pose, speed, self.cfg.accel_m_s2, guarded=True, force_n=force_n)
         finally:
-            if self.guard == "tool_contact" and self.link is not None:
+            if detect and self.link is not None:
                 with self._lock, contextlib.suppress(RuntimeError):
                     self.link.control.stopContactDetection()
 
-    def _watch(self, what: str, pose: Sequence[float], speed: float, accel: float, guarded: bool) -> Motion:
+    def _watch(self, what: str, pose: Sequence[float], speed: float, accel: float, guarded: bool,
+               force_n: float | None = None) -> Motion:
         """Send an asynchronous moveL and watch it to its end: each poll kicks the watchdog, reads the
         safety state, the TCP force (guarded), the controller's contact flag and the move's progress
         (getAsyncOperationProgressEx: a new operation id, no longer running)."""
@@ -388,7 +396,7 @@ class UR5Arm:
         if self._keepalive is not None:
             self._keepalive.holding.set()
         try:
-            return self._poll(what, pose, guarded, start, deadline, before)
+            return self._poll(what, pose, guarded, start, deadline, before, force_n)
         except RuntimeError as exc:        # ur-rtde raises on a socket that broke mid-move
             raise AdapterError(f"UR5 {what}: the RTDE link dropped mid-move ({exc}); the controller's watchdog "
                                f"stops the arm within {1 / self.cfg.watchdog_hz:.2f} s") from None
@@ -397,8 +405,9 @@ class UR5Arm:
                 self._keepalive.holding.clear()
 
     def _poll(self, what: str, pose: Sequence[float], guarded: bool, start: float, deadline: float,
-              before: int) -> Motion:
+              before: int, force_n: float | None = None) -> Motion:
         c = self.cfg
+        limit = c.force_guard_n if force_n is None else force_n
         peak = 0.0
         while True:
             self._sleep(c.poll_s)
@@ -416,7 +425,7 @@ class UR5Arm:
                 contact = guarded and self.guard == "tool_contact" and control.readContactDetection()
                 status = control.getAsyncOperationProgressEx()
             peak = max(peak, force)
-            if guarded and force > c.force_guard_n:
+            if guarded and force > limit:
                 with self._lock:
                     control.stopL(10.0, False)
                 return Motion(self._clock() - start, collided=True, peak_force_n=peak)

@@ -151,7 +151,7 @@ class RealWorld(World, Pusher):
         protective stop on the way is cleared first). The jaws close across the push
         (push_jaw_yaw) with the fingers as the cycle left them (closed). A push whose start or end,
         at the push height or above it, lies outside the workspace box is refused before the arm
-        moves at all."""
+        moves at all. A press push (`target.press`) presses and drags instead (`_press`)."""
         a = self.cfg.arm
         z = self._base_z(max(target.z_m, a.floor_clearance_m))
         rot = tool_rotvec(push_jaw_yaw(target.yaw_rad) + a.yaw_offset_rad)
@@ -162,6 +162,8 @@ class RealWorld(World, Pusher):
         for pose in (start, end, above, [ex, ey, z + a.above_m, *rot]):
             self.arm.check_workspace(pose)
         t = self.arm.move(above)
+        if target.press:
+            return self._press(target, start, end, t)
         descent = self.arm.descend(start)
         t += descent.duration_s
         peak = descent.peak_force_n
@@ -172,6 +174,32 @@ class RealWorld(World, Pusher):
             peak = max(peak, stroke.peak_force_n)
             collided = stroke.collided
         return Motion(t + self.home().duration_s, collided, peak)
+
+    def _press(self, target: PushTarget, start: list[float], end: list[float], t: float) -> Motion:
+        """A press and drag from above its start: the guarded descent toward the floor clearance
+        (`start`) stopped at `press_force_n` (or by the controller's contact detection), `press_depth_m`
+        lower, then the guarded linear move to above `end` at that height under the force guard
+        alone (both start in contact), then up and home. The floor clearance reached without contact
+        leaves a push along the floor; a protective stop on the way is a collision. Each guarded move
+        zeroes the force sensor first, so the sink's and the drag's guard, zeroed in contact, watches
+        what they add to the press (a drag that jams against a wall), not the press itself."""
+        a = self.cfg.arm
+        descent = self.arm.guarded_move(start, a.descent_speed_m_s, "press", force_n=a.press_force_n)
+        t += descent.duration_s
+        peak = descent.peak_force_n
+        if descent.collided and self.arm.stop_state() is not None:
+            return Motion(t + self.home().duration_s, True, peak)
+        z = start[2]
+        if descent.collided:                  # on the object's top: sink into it a little
+            z = max(start[2], self.arm.tcp_pose()[2] - a.press_depth_m)
+            sink = self.arm.guarded_move([*start[:2], z, *start[3:]], a.push_speed_m_s, "press", contact=False)
+            t += sink.duration_s
+            peak = max(peak, sink.peak_force_n)
+            if sink.collided:
+                return Motion(t + self.home().duration_s, True, peak)
+        stroke = self.arm.guarded_move([*end[:2], z, *end[3:]], a.push_speed_m_s, "push", contact=False)
+        peak = max(peak, stroke.peak_force_n)
+        return Motion(t + stroke.duration_s + self.home().duration_s, stroke.collided, peak)
 
     def lift(self) -> Motion:
         pose = self.arm.tcp_pose()
