@@ -39,6 +39,7 @@ import numpy as np
 from adapters.core.values import Observation
 from policies.base import Push, PushRule
 from policies.config import PolicyConfig
+from policies.push_drag import drag_candidates
 from policies.push_scene import (Blob, Fingers, GraspTest, Scene, fingers_of, height_map,
                                  rectangle_pixels, segment, without)
 
@@ -49,6 +50,7 @@ MIN_CONTACT_COS = 0.5            # a contact normal more than 60 degrees off the
 MAX_HOLE_SHARE = 0.02            # a start footprint may have this share of pixels without depth (noise)
 MIN_TRAVEL_M = 0.03              # a push shortened to stay in the bin must still move the object 3 cm
 MIN_GAIN = 0.05                  # a push must take a wall-bound object this far from the walls (half spans)
+KINDS = ("plain", "press")       # a straight push from beside the object; a press and drag (push_drag.py)
 CONTACT_STRIDE = 2               # every 2nd object pixel is enough to find the first contact (2 mm at 1 m)
 
 
@@ -63,9 +65,10 @@ class GeometricPush(PushRule):
 
     needs_scene_truth = False
 
-    def __init__(self, cfg: PolicyConfig):
+    def __init__(self, cfg: PolicyConfig, kinds: tuple[str, ...] = KINDS):
         self.cfg = cfg
         self.grasp_test = GraspTest(cfg.push_margin_m, cfg.push_insertion_m)
+        self.kinds = kinds        # which primitives it offers (benchmarks/push_rule.py compares them alone)
 
     def choose(self, observation: Observation) -> Push | None:
         scene = self.scene(observation)
@@ -74,7 +77,7 @@ class GeometricPush(PushRule):
         fingers = fingers_of(observation, self.cfg.push_finger_thickness_m, DEFAULT_STROKE_M)
         best: _Candidate | None = None
         for blob in scene.blobs:
-            for cand in _Planner(self.cfg, scene, fingers, self.grasp_test, blob).candidates():
+            for cand in _Planner(self.cfg, scene, fingers, self.grasp_test, blob).candidates(self.kinds):
                 if best is None or cand.score > best.score:
                     best = cand
         return best.push if best is not None else None
@@ -156,7 +159,7 @@ class _Planner:
         walls = self._near_walls(self.c)
         return "corner" if len(walls) >= 2 else "wall" if walls else "crowded"
 
-    def candidates(self) -> list[_Candidate]:
+    def candidates(self, kinds: tuple[str, ...] = ("plain", "press")) -> list[_Candidate]:
         reason = self.reason()
         if reason is None:
             return []
@@ -164,7 +167,9 @@ class _Planner:
         if contacts is None:
             return []
         exposure = self._exposure()
-        out = []
+        out = drag_candidates(self, reason, exposure, _Candidate) if "press" in kinds else []
+        if "plain" not in kinds:
+            return out
         for k in range(DIRECTIONS):
             angle = 2 * math.pi * k / DIRECTIONS
             d = np.array([math.cos(angle), math.sin(angle)])

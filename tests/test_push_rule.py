@@ -51,6 +51,7 @@ def observe(depth, scene=None) -> Observation:
 
 
 RULE = GeometricPush(PolicyConfig(type="heuristic"))
+PLAIN = GeometricPush(PolicyConfig(type="heuristic"), kinds=("plain",))   # straight pushes from beside only
 
 
 def direction(push: Push) -> np.ndarray:
@@ -74,12 +75,49 @@ def start_clear(push: Push, depth: np.ndarray, radius_m: float = 0.02) -> bool:
     return bool(np.mean(seen <= 0) <= 0.02 and np.all(1.0 - seen[seen > 0] <= push.height_m))
 
 
+def on_object(push: Push, depth: np.ndarray) -> bool:
+    """The press starts on something standing well above the floor (the object's top)."""
+    return 1.0 - float(depth[int(round(push.v)), int(round(push.u))]) > 0.02
+
+
+def test_a_ball_pressed_into_a_corner_gets_a_press_and_drag_away_from_both_walls():
+    # 4 mm from both walls: no fingertip fits between it and either wall
+    u, v = U0 + (BALL + 0.004) * PX, V0 + (BALL + 0.004) * PX
+    depth = floor()
+    ball(depth, u, v)
+    push = RULE.choose(observe(depth))
+    assert push is not None and push.press and push.reason == "corner"
+    d = direction(push)
+    assert d[0] > 0.3 and d[1] > 0.3                        # away from the left and the top wall
+    assert math.hypot(push.u - u, push.v - v) < 0.01 * PX and on_object(push, depth)   # on its top
+    assert 0.05 <= push.length_m <= 0.15 and inside(end(push))
+    target = push_target(push, observe(depth))
+    assert target.press and target.z_m == pytest.approx(push.height_m, abs=1e-6)
+
+
+def test_a_ball_against_one_wall_with_room_gets_no_press():
+    depth = floor()
+    ball(depth, U0 + BALL * PX + 1, 180)
+    assert RULE.choose(observe(depth)) is None
+
+
+def test_no_press_where_a_taller_object_stands_in_the_drag_path():
+    u, v = U0 + (BALL + 0.004) * PX, V0 + (BALL + 0.004) * PX
+    depth = floor()
+    ball(depth, u, v)
+    box(depth, u + 0.10 * PX, v + 0.10 * PX, 0.03, 0.03, 0.08)   # on the diagonal out of the corner
+    push = RULE.choose(observe(depth))
+    if push is not None and push.press:
+        d = direction(push)
+        assert not (d[0] > 0.6 and d[1] > 0.6)               # not straight at the box
+
+
 def test_a_ball_in_a_corner_is_pushed_out_of_it_from_a_clear_start():
     # 1 cm from the left wall, 3 cm from the top: no closing direction lands both open fingers in the bin
     u, v = U0 + (BALL + 0.01) * PX, V0 + (BALL + 0.03) * PX
     depth = floor()
     ball(depth, u, v)
-    push = RULE.choose(observe(depth))
+    push = PLAIN.choose(observe(depth))
     assert push is not None and push.reason == "corner"
     assert inside((push.u, push.v)) and inside(end(push)) and start_clear(push, depth)
     # the fingertips start on the top wall's side of the ball, so the contact drives it away from that
@@ -91,7 +129,7 @@ def test_with_room_on_the_corner_side_the_push_drives_it_away_from_both_walls_or
     u, v = U0 + (BALL + 0.005) * PX, V0 + (BALL + 0.08) * PX
     depth = floor()
     ball(depth, u, v)
-    push = RULE.choose(observe(depth))
+    push = PLAIN.choose(observe(depth))
     assert push is not None and push.reason == "corner"
     d = direction(push)
     assert d[1] > 0.9                       # away from the top wall, at most a little toward the left one
@@ -103,7 +141,7 @@ def test_a_long_box_against_one_wall_gets_a_push_away_from_it():
     # it is longer than the 150 mm stroke
     depth = floor()
     box(depth, U0 + 0.03 * PX, 180, 0.02, 0.09, 0.04)
-    push = RULE.choose(observe(depth))
+    push = PLAIN.choose(observe(depth))
     assert push is not None and push.reason == "wall"
     assert start_clear(push, depth) and inside(end(push))
     # where it starts the fingertips meet the box's end beside its centre line, on the open side
@@ -136,9 +174,9 @@ def test_no_push_starts_inside_another_object():
     u, v = U0 + (BALL + 0.01) * PX, V0 + (BALL + 0.03) * PX
     depth = floor()
     ball(depth, u, v)
-    first = RULE.choose(observe(depth))
+    first = PLAIN.choose(observe(depth))
     box(depth, first.u, first.v, 0.02, 0.02, 0.1)
-    push = RULE.choose(observe(depth))
+    push = PLAIN.choose(observe(depth))
     if push is not None:
         assert start_clear(push, depth)
         assert math.hypot(push.u - first.u, push.v - first.v) > 0.02 * PX
@@ -147,13 +185,13 @@ def test_no_push_starts_inside_another_object():
 def test_holes_are_neither_objects_nor_clear_floor():
     depth = floor()
     depth[100:160, 300:360] = 0.0                     # a patch without depth in the open
-    assert RULE.choose(observe(depth)) is None        # no object made of it
+    assert PLAIN.choose(observe(depth)) is None        # no object made of it
     u, v = U0 + (BALL + 0.01) * PX, V0 + (BALL + 0.03) * PX
     ball(depth, u, v)
-    first = RULE.choose(observe(depth))
+    first = PLAIN.choose(observe(depth))
     assert first is not None
     depth[int(first.v) - 12:int(first.v) + 13, int(first.u) - 12:int(first.u) + 13] = 0.0
-    push = RULE.choose(observe(depth))
+    push = PLAIN.choose(observe(depth))
     assert push is None or start_clear(push, depth)
 
 
@@ -161,7 +199,7 @@ def test_a_push_that_would_leave_the_bin_is_shortened_never_ends_outside():
     depth = floor()
     u, v = U0 + (BALL + 0.01) * PX, V0 + (BALL + 0.03) * PX
     ball(depth, u, v)
-    push = RULE.choose(observe(depth))
+    push = PLAIN.choose(observe(depth))
     assert push.length_m <= 0.10 + 1e-9 and inside(end(push))
 
 
@@ -169,7 +207,7 @@ def test_the_push_target_is_on_the_table_at_the_push_height():
     depth = floor()
     ball(depth, U0 + (BALL + 0.01) * PX, V0 + (BALL + 0.03) * PX)
     obs = observe(depth)
-    push = RULE.choose(obs)
+    push = PLAIN.choose(obs)
     target = push_target(push, obs)
     assert target.z_m == pytest.approx(push.height_m, abs=1e-6)
     assert target.length_m == push.length_m
@@ -184,7 +222,9 @@ def test_truth_pushes_from_the_scene_footprints():
     assert isinstance(rule, TruthPush) and rule.needs_scene_truth
     push = rule.choose(observe(depth, scene))
     assert push is not None and push.object == "tennis_ball" and push.reason == "corner"
-    assert start_clear(push, depth) and inside(end(push))
+    assert push.press and on_object(push, depth) and inside(end(push))
+    plain = TruthPush(TruthPolicyConfig(), kinds=("plain",)).choose(observe(depth, scene))
+    assert plain is not None and not plain.press and start_clear(plain, depth) and inside(end(plain))
 
 
 def test_push_rule_for_picks_the_depth_rule_for_other_policies():
@@ -210,4 +250,7 @@ def test_every_push_starts_and_ends_inside_the_bin_on_clear_floor(objects, holes
     push = RULE.choose(observe(depth))
     if push is not None:
         assert inside((push.u, push.v)) and inside(end(push))
-        assert start_clear(push, depth, radius_m=0.015)
+        if push.press:                                   # on the object it drags, never on the floor
+            assert on_object(push, depth) and push.reason in ("corner", "wall")
+        else:
+            assert start_clear(push, depth, radius_m=0.015)
