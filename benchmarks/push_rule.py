@@ -3,7 +3,11 @@ grasp can take it, in the pybullet cell: single objects placed against a wall or
 pick bin, the rule asked for a push, the fingers closed and the push made; then the same rule's grasp
 test and the walls' distances are read again. Figures, not asserts.
 
-    .venv/bin/python benchmarks/push_rule.py [--trials N]
+Each placement is tried three ways: `plain` (the rule offering only straight pushes from beside the
+object), `press` (only press-and-drag, policies/push_drag.py) and `choice` (both, ranked as the rule
+ranks them); with the arm exact and with its default execution error (2 cm, 0.08 rad).
+
+    nice -n 5 .venv/bin/python benchmarks/push_rule.py [--trials N]
 
 Prints a table and writes benchmarks/results/push_rule.json.
 """
@@ -29,7 +33,9 @@ from policies.push import GeometricPush, _Planner  # noqa: E402
 from policies.push_scene import fingers_of  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "push_rule.json"
-OBJECTS = ("tennis_ball", "baseball", "apple", "sugar_box", "cracker_box")
+OBJECTS = ("tennis_ball", "baseball", "apple", "orange", "potted_meat_can", "sugar_box", "mustard_bottle", "cracker_box")
+MODES = {"plain": ("plain",), "press": ("press",), "choice": ("plain", "press")}
+ARMS = ("exact", "default")
 PLACES = ("corner", "wall")
 
 
@@ -59,10 +65,11 @@ def graspable(rule: GeometricPush, obs) -> bool | None:
     return planner.reason() is None
 
 
-def trial(cfg, world, tool, rule: GeometricPush, name: str, xy, yaw: float = 0.0) -> dict:
+def trial(cfg, world, tool, rule: GeometricPush, name: str, xy, yaw: float = 0.0, seed: int = 0) -> dict:
     """Place `name` at `xy`, push once as the rule says, and report what came of it."""
     world.scene.clear_objects()
     world.home()
+    world.tool.reseed(seed)          # the same execution error for each mode of a placement
     spec = next(s for s in world.specs if s.name == name)
     world.place_object(spec, xy, yaw)
     (x0, y0, _), = world.poses()
@@ -78,7 +85,7 @@ def trial(cfg, world, tool, rule: GeometricPush, name: str, xy, yaw: float = 0.0
     tool.release()
     world.home()
     poses = world.poses()
-    row["push"] = {"reason": push.reason, "angle_deg": round(math.degrees(push.angle), 1), "length_m": round(push.length_m, 3),
+    row["push"] = {"reason": push.reason, "press": push.press, "angle_deg": round(math.degrees(push.angle), 1), "length_m": round(push.length_m, 3),
                    "collided": motion.collided, "stopped_by": world.truth().get("stopped_by")}
     if not poses:
         row["left_bin"] = True
@@ -104,45 +111,77 @@ def placements(cfg, name: str, spec_half: float, n: int):
     return out
 
 
+def summarise(rows: list[dict]) -> dict:
+    summary = {}
+    for arm in ARMS:
+        for mode in MODES:
+            for name in OBJECTS:
+                for kind in PLACES:
+                    sel = [r for r in rows if (r["arm"], r["mode"], r["object"], r["place"]) == (arm, mode, name, kind)]
+                    if not sel:
+                        continue
+                    pushed = [r for r in sel if r["push"] is not None and not r.get("left_bin")]
+                    summary[f"{arm}/{mode}/{name}/{kind}"] = {
+                        "placed": len(sel),
+                        "graspable_before": sum(bool(r["graspable_before"]) for r in sel),
+                        "pushed": sum(r["push"] is not None for r in sel),
+                        "presses": sum(bool(r["push"]["press"]) for r in sel if r["push"] is not None),
+                        "graspable_after": sum(bool(r.get("graspable_after")) for r in pushed),
+                        "moved_m": round(float(sum(r.get("moved_m", 0.0) for r in pushed) / max(len(pushed), 1)), 4),
+                        "farther_from_one_wall": sum(bool(r.get("farther_from_one")) for r in pushed),
+                        "farther_from_both": sum(bool(r.get("farther_from_both")) for r in pushed),
+                        "collided": sum(bool(r["push"]["collided"]) for r in pushed),
+                        "left_bin": sum(bool(r.get("left_bin")) for r in sel),
+                    }
+    return summary
+
+
+def totals(rows: list[dict]) -> dict:
+    """Per arm and mode, over the placements that were not graspable before (what needs a push)."""
+    out = {}
+    for arm in ARMS:
+        for mode in MODES:
+            sel = [r for r in rows if r["arm"] == arm and r["mode"] == mode and not r["graspable_before"]
+                   and r["object"] != "cracker_box"]
+            pushed = [r for r in sel if r["push"] is not None]
+            out[f"{arm}/{mode}"] = {"needing": len(sel), "pushed": len(pushed),
+                                    "presses": sum(bool(r["push"]["press"]) for r in pushed),
+                                    "graspable_after": sum(bool(r.get("graspable_after")) for r in pushed),
+                                    "collided": sum(bool(r["push"]["collided"]) for r in pushed),
+                                    "left_bin": sum(bool(r.get("left_bin")) for r in sel)}
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--trials", type=int, default=4, help="placements per object and kind")
     ap.add_argument("--gripper", default="omni4")
     args = ap.parse_args()
-    cfg, world, tool = open_cell(args.gripper)
-    rule = GeometricPush(cfg.policy)
     rows, start = [], time.perf_counter()
-    try:
-        for name in OBJECTS:
-            spec = next(s for s in world.specs if s.name == name)
-            half = max(spec.half_extents()[:2]) if hasattr(spec, "half_extents") else 0.04
-            for kind, xy in placements(cfg, name, half, args.trials):
-                row = trial(cfg, world, tool, rule, name, xy)
-                row["place"] = kind
-                rows.append(row)
-    finally:
-        world.close()
-    summary = {}
-    for name in OBJECTS:
-        for kind in PLACES:
-            sel = [r for r in rows if r["object"] == name and r["place"] == kind]
-            pushed = [r for r in sel if r["push"] is not None and not r.get("left_bin")]
-            summary[f"{name}/{kind}"] = {
-                "placed": len(sel),
-                "graspable_before": sum(bool(r["graspable_before"]) for r in sel),
-                "pushed": sum(r["push"] is not None for r in sel),
-                "graspable_after": sum(bool(r.get("graspable_after")) for r in pushed),
-                "farther_from_one_wall": sum(bool(r.get("farther_from_one")) for r in pushed),
-                "farther_from_both": sum(bool(r.get("farther_from_both")) for r in pushed),
-                "collided": sum(bool(r["push"]["collided"]) for r in pushed),
-                "left_bin": sum(bool(r.get("left_bin")) for r in sel),
-            }
-    print(f"{'object/place':24} placed grasp0 pushed grasp1 far1 far2 coll left")
+    for arm in ARMS:
+        cfg, world, tool = open_cell(args.gripper, exact=arm == "exact")
+        try:
+            for name in OBJECTS:
+                spec = next(s for s in world.specs if s.name == name)
+                half = max(spec.half_extents()[:2]) if hasattr(spec, "half_extents") else 0.04
+                for k, (kind, xy) in enumerate(placements(cfg, name, half, args.trials)):
+                    for mode, kinds in MODES.items():
+                        row = trial(cfg, world, tool, GeometricPush(cfg.policy, kinds), name, xy, seed=k)
+                        row.update(place=kind, mode=mode, arm=arm)
+                        rows.append(row)
+        finally:
+            world.close()
+    summary, total = summarise(rows), totals(rows)
+    print(f"{'arm/mode/object/place':44} placed grasp0 pushed press grasp1 moved far1 far2 coll left")
     for key, s in summary.items():
-        print(f"{key:24} {s['placed']:6} {s['graspable_before']:6} {s['pushed']:6} {s['graspable_after']:6} "
-              f"{s['farther_from_one_wall']:4} {s['farther_from_both']:4} {s['collided']:4} {s['left_bin']:4}")
+        print(f"{key:44} {s['placed']:6} {s['graspable_before']:6} {s['pushed']:6} {s['presses']:5} {s['graspable_after']:6} "
+              f"{s['moved_m']:5.3f} {s['farther_from_one_wall']:4} {s['farther_from_both']:4} {s['collided']:4} {s['left_bin']:4}")
+    print("totals over the placements not graspable before (cracker box left out: nothing helps it)")
+    for key, s in total.items():
+        print(f"{key:16} {s}")
     OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps({"gripper": args.gripper, "arm": "exact", "wall_s": round(time.perf_counter() - start, 1),
+    OUT.write_text(json.dumps({"gripper": args.gripper, "arms": list(ARMS), "modes": list(MODES),
+                               "wall_s": round(time.perf_counter() - start, 1), "totals": total,
                                "summary": summary, "trials": rows}, indent=1) + "\n")
     print(f"wrote {OUT}")
 

@@ -65,6 +65,12 @@ def push_target(push: Push, observation: Observation) -> PushTarget:
     if depth is None:
         depth = float(cam.pose[2, 3])
     x, y, floor_z = cam.pixel_to_table(push.u, push.v, depth)
+    if push.press:
+        # a press starts on the object's top: the table point is where the ray meets that top, not
+        # the floor beyond it (a tall object's top is seen displaced outward)
+        top = depth_near(observation, push.u, push.v)
+        if top is not None and top < depth:
+            x, y, _ = cam.pixel_to_table(push.u, push.v, top)
     return PushTarget(x, y, max(floor_z, 0.0) + push.height_m, cam.image_direction_to_yaw(push.angle), push.length_m,
                       push.press)
 

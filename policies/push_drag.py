@@ -69,7 +69,13 @@ def _top(planner: _Planner) -> np.ndarray | None:
     if not np.any(high):
         return None
     start = np.array([blob.us[high].mean(), blob.vs[high].mean()])
-    if not planner._disc_inside(start):
+    # a tall object's top is seen displaced outward (the camera looks down from over the bin's
+    # centre), so beside a wall it can lie where a floor-level footprint would not fit: press a
+    # little inward of it instead, still on the object
+    u0, v0, u1, v1 = scene.region
+    r = planner.r_tip
+    start = np.clip(start, [u0 + r, v0 + r], [u1 - 1 - r, v1 - 1 - r])
+    if scene.labels[int(round(start[1])), int(round(start[0]))] != blob.label:
         return None
     h, w = scene.heights.shape
     r = int(math.ceil(planner.r_tip + planner.reach))
@@ -119,12 +125,14 @@ def _evaluate(planner: _Planner, reason: str, walls: list[int], start: np.ndarra
 
 def _path_clear(planner: _Planner, moved: np.ndarray, d: np.ndarray) -> bool:
     """Whether the object's footprint, carried from where it is to `moved`, meets no other object."""
-    blob, others = planner.blob, planner.others
-    h, w = others.shape
+    blob, labels = planner.blob, planner.scene.labels
+    h, w = labels.shape
     shift = moved - planner.c
+    # other objects only: the unlabelled rim of its own depth edge (and floor noise) is no obstacle
     for f in np.linspace(0.0, 1.0, PATH_STEPS + 1)[1:]:
         u = np.clip(np.rint(blob.us + f * shift[0]).astype(int), 0, w - 1)
         v = np.clip(np.rint(blob.vs + f * shift[1]).astype(int), 0, h - 1)
-        if np.any(np.nan_to_num(others[v, u], nan=0.0) > planner.cfg.push_min_height_m):
+        met = labels[v, u]
+        if np.any((met > 0) & (met != blob.label)):
             return False
     return True
