@@ -26,6 +26,9 @@ Ranking, most important first: the object is predicted graspable after the push;
 from the walls it was near; the start's surroundings are clear; the object is exposed (free floor
 around it). A `too_wide` object cannot become graspable by sliding: it is pushed against a wall off
 its centre, which turns it and may stand it on its side (Bin-picking practice, shared notes).
+
+For a `corner` or `wall` object the rule also offers a press and drag (policies/push_drag.py: the
+fingertips press on its top and drag it away from the walls), which ranks above the plain pushes.
 """
 
 from __future__ import annotations

@@ -33,6 +33,10 @@ DRAG_TURNS_DEG = (0.0, -22.5, 22.5, -45.0, 45.0)   # directions tried around str
 TOP_BAND_M = 0.01                 # the object's top region: within this of its highest point
 MIN_OWN_SHARE = 0.7               # of the footprint that must be this object's pixels
 PATH_STEPS = 8                    # positions along the drag at which its footprint is checked
+#: added to a drag's score, above the plain push's whole graspable-after term, so a drag, where one is
+#: offered, ranks first: benchmarks/push_rule.py (docs/calibration.md) left 17 of 24 dragged objects
+#: graspable with the arm's default error against 7 of 20 plain pushes, 16 of which the force guard stopped
+PRESS_BONUS = 5.0
 PRESS_LOWEST_M = 0.008            # the lowest a press may go: the worlds' floor clearance (each floors it at its own)
 #: the inward direction of each wall (u0, u1, v0, v1), as push.py numbers them
 INWARD = np.array([(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)])
@@ -117,7 +121,8 @@ def _evaluate(planner: _Planner, reason: str, walls: list[int], start: np.ndarra
     gain = planner._wall_gain(moved)
     if not after and gain < 0.05:
         return None
-    score = 4.0 * after + 2.0 * gain - planner._into_walls(d) + 1.0 + exposure + 0.5
+    # the plain push's ranking terms (a clear path, head-on), plus the measured preference
+    score = 4.0 * after + 2.0 * gain - planner._into_walls(d) + 1.0 + exposure + 0.5 + PRESS_BONUS
     push = Push(float(start[0]), float(start[1]), angle, float(length / scene.px_per_m), PRESS_LOWEST_M,
                 round(score, 4), reason, planner.blob.name, press=True)
     return candidate(push, score)
