@@ -93,7 +93,7 @@ def test_run_job_keeps_no_attempt_records_nor_trial_summaries_in_memory(tmp_path
 def _two_sigterms(out: Path, gap_s: float | None) -> int:
     proc = _daemon(out)
     try:
-        _wait_for_lines(out / "attempts.jsonl", 20, timeout_s=5, required=False)   # running by then
+        _wait_for_lines(out / "attempts.jsonl", 20, timeout_s=60)   # running by then (a loaded host starts it slowly)
         proc.send_signal(signal.SIGTERM)
         if gap_s is not None:
             time.sleep(gap_s)
