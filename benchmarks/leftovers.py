@@ -6,7 +6,7 @@ the open span, how much of it is seen).
     .venv/bin/python benchmarks/leftovers.py --policy truth --seeds 9000 --trials 20
     .venv/bin/python benchmarks/leftovers.py --policy fcn --set policy.threads=1 --seeds 9000 --trials 20
 
-Prints a line per object left and a tally by cause; writes benchmarks/results/leftovers_<policy>.json.
+Prints a line per object left and a tally by cause; writes benchmarks/results/leftovers_<policy>_<first seed>.json.
 Causes, first that applies: `too_wide` (its narrowest visible side plus the truth policy's margin is
 wider than the stroke: no top-down grasp fits), `corner` / `wall` (its centre within half the open
 span of two walls / one), `covered` (under half of it seen), `other`.
@@ -78,7 +78,7 @@ def main() -> None:
             done += 1
             rate = done / (time.perf_counter() - start)
             print(f"[{done}/{n}, {rate * 60:.1f} trials/min, ETA {(n - done) / rate:.0f} s]", flush=True)
-    out = RESULTS / f"leftovers_{args.policy}.json"
+    out = RESULTS / f"leftovers_{args.policy}_{args.seeds[0]}.json"
     doc = {"benchmark": "leftovers", "policy": args.policy, "seeds": args.seeds, "trials": args.trials,
            "overrides": args.overrides, "trial_ends": dict(ends), "causes": dict(causes), "objects": rows}
     out.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
