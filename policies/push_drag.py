@@ -17,14 +17,16 @@ another object on its way is not offered.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
 from policies.base import Push
 
-if TYPE_CHECKING:  # pragma: no cover
-    from policies.push import _Candidate, _Planner
+# the planner and the candidate are push.py's (_Planner, _Candidate): typed Any here, since push.py
+# imports this module and a name imported back would close a circle (tests/test_layers.py)
+Planner = Any
+Candidate = Any
 
 DRAG_MIN_M = 0.05                 # shorter drags barely move it (the start's press takes some of it)
 DRAG_MAX_M = 0.15                 # longer ones reach the far side of a small pile
@@ -42,7 +44,7 @@ PRESS_LOWEST_M = 0.008            # the lowest a press may go: the worlds' floor
 INWARD = np.array([(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)])
 
 
-def drag_candidates(planner: _Planner, reason: str, exposure: float, candidate) -> list[_Candidate]:
+def drag_candidates(planner: Planner, reason: str, exposure: float, candidate) -> list[Candidate]:
     """The press-and-drag candidates for the planner's object (`reason` corner or wall); `candidate`
     builds a scored candidate from a Push."""
     if reason not in ("corner", "wall"):
@@ -64,7 +66,7 @@ def drag_candidates(planner: _Planner, reason: str, exposure: float, candidate) 
     return out
 
 
-def _top(planner: _Planner) -> np.ndarray | None:
+def _top(planner: Planner) -> np.ndarray | None:
     """Where the fingertips press: the centre of the object's top region, when their footprint there
     is mostly the object and nothing beside it stands higher than the object's top region."""
     blob, scene = planner.blob, planner.scene
@@ -96,8 +98,8 @@ def _top(planner: _Planner) -> np.ndarray | None:
     return start
 
 
-def _evaluate(planner: _Planner, reason: str, walls: list[int], start: np.ndarray, angle: float,
-              exposure: float, candidate) -> _Candidate | None:
+def _evaluate(planner: Planner, reason: str, walls: list[int], start: np.ndarray, angle: float,
+              exposure: float, candidate) -> Candidate | None:
     d = np.array([math.cos(angle), math.sin(angle)])
     scene = planner.scene
     # the travel that takes the centre beyond half the open span (and the margin) from each near wall
@@ -128,7 +130,7 @@ def _evaluate(planner: _Planner, reason: str, walls: list[int], start: np.ndarra
     return candidate(push, score)
 
 
-def _path_clear(planner: _Planner, moved: np.ndarray, d: np.ndarray) -> bool:
+def _path_clear(planner: Planner, moved: np.ndarray, d: np.ndarray) -> bool:
     """Whether the object's footprint, carried from where it is to `moved`, meets no other object."""
     blob, labels = planner.blob, planner.scene.labels
     h, w = labels.shape
