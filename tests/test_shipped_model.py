@@ -1,4 +1,5 @@
-"""The shipped model (config/default.toml's [policy] model) loads and beats the heuristic.
+"""The shipped model (config/default.toml's [policy] model) loads, is not beaten by the heuristic and
+is far above random grasps.
 
 A small fixed scene set on the real pybullet cell through the ordinary cycle (`graspcell eval
 clutter`): seed 21, 2 trials of 10 attempts on 10 objects from YCB Level-1 + Level-2, omni4, every
@@ -17,12 +18,8 @@ from controller.jobs.eval import eval_clutter
 pytest.importorskip("pybullet")
 pytest.importorskip("torch")
 
-# The shipped model was trained on the ideal camera's images (before issue 22's D435 model): it is
-# checked in the world it was trained in. With the D435 camera, on these scenes, it loses to the
-# heuristic (78.9% against 84.2%, 19 attempts each, measured): a model trained on D435 images is
-# the open part of issue 22, and this pin goes when one is shipped.
 SCENES = ["task.trials=2", "task.attempts=10", "bus.enabled=false", "bus.publish_frames=false",
-          "bus.publish_maps=false", "log.level=warning", "camera.model=ideal"]
+          "bus.publish_maps=false", "log.level=warning"]
 
 
 def _rate(tmp_path, *sets: str) -> float:
@@ -32,10 +29,16 @@ def _rate(tmp_path, *sets: str) -> float:
     return totals["successes"] / totals["attempts"]
 
 
+# In the default world (the simulated D435) the shipped model's lead over the heuristic is small on
+# fresh scenes (57.3% against 56.6%, docs/results.md), so the test asks what a broken model (a wrong
+# angle convention, a bad crop, weights that do not load) would fail: no lower than the heuristic on
+# these scenes, and a wide margin over random grasps (about 20% in this world).
 @pytest.mark.sim
-def test_the_shipped_model_loads_and_beats_the_heuristic_on_fixed_scenes(tmp_path):
+def test_the_shipped_model_loads_is_not_beaten_by_the_heuristic_and_beats_random(tmp_path):
     cfg = load_config(None, [])
     assert cfg.policy.type == "fcn" and cfg.policy.model
     model = _rate(tmp_path / "fcn", "policy.threads=1")
     heuristic = _rate(tmp_path / "heuristic", "policy.type=heuristic")
-    assert model > heuristic, (model, heuristic)
+    random = _rate(tmp_path / "random", "policy.type=random")
+    assert model >= heuristic, (model, heuristic)
+    assert model >= random + 0.25, (model, random)
