@@ -157,20 +157,12 @@ class Tool:
         self.scene.freeze_far_from(target.x_m, target.y_m, self._reach())
         self.teleport((above[0], above[1], start_z), target.yaw_rad)
         t += move_time(above, self.pos, w.descent_speed_m_s, w.tool_accel_m_s2)
-        dz = w.descent_speed_m_s * w.time_step_s
-        z, peak = start_z, 0.0
-        while True:
-            z = max(tip_z, z - dz)
-            self.drive((target.x_m, target.y_m, z))
-            self.step(1)
-            t += w.time_step_s
-            force = self._tool_force()
-            peak = max(peak, force)
-            if force > w.collision_force_n:
-                truth = {"collision_force_n": round(force, 2), "tip_z_m": round(z, 4), "execution_error": self.error}
-                return Motion(t, collided=True, peak_force_n=peak), truth
-            if z <= tip_z:
-                break
+        z, force, down_s, peak = self._descend(target.x_m, target.y_m, start_z, tip_z, w.collision_force_n,
+                                               w.descent_speed_m_s)
+        t += down_s
+        if force > w.collision_force_n:
+            truth = {"collision_force_n": round(force, 2), "tip_z_m": round(z, 4), "execution_error": self.error}
+            return Motion(t, collided=True, peak_force_n=peak), truth
         for _ in range(TRAIL_STEPS):   # the constraint-driven base trails its target by a few steps
             self.step(1)
             t += w.time_step_s

@@ -62,6 +62,12 @@ class Tally:
         return out
 
 
+def bin_clear_figures(cleared: int, trials: int) -> dict[str, Any]:
+    """The trials that ended `bin_clear`: their count, share and the share's Wilson interval."""
+    return {"trials_bin_clear": cleared, "bin_clear_rate": cleared / trials if trials else 0.0,
+            "bin_clear_rate_ci95": list(wilson(cleared, trials))}
+
+
 def totals(records: Iterable[Mapping[str, Any]], placed: int | None = None, removed: int | None = None) -> dict[str, Any]:
     """Totals over attempt records (dicts with `success`, `outcome`, `t_c_s`, `t_e_s`)."""
     return Tally(records).totals(placed, removed)

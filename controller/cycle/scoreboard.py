@@ -16,7 +16,7 @@ from __future__ import annotations
 from typing import Any
 
 from controller.cycle.listener import CycleListener, CycleView
-from controller.cycle.metrics import Tally, wilson
+from controller.cycle.metrics import Tally, bin_clear_figures, wilson
 from controller.cycle.records import Attempt, PushAttempt, trial_summary
 
 
@@ -93,9 +93,7 @@ class Scoreboard(CycleListener):
     def totals(self) -> dict[str, Any]:
         out = self.run_tally.totals(placed=self.objects_placed, removed=self.objects_removed)
         out["trials"] = self.trials_done
-        out["trials_bin_clear"] = self.trials_bin_clear
-        out["bin_clear_rate"] = self.trials_bin_clear / self.trials_done if self.trials_done else 0.0
-        out["bin_clear_rate_ci95"] = list(wilson(self.trials_bin_clear, self.trials_done))
+        out.update(bin_clear_figures(self.trials_bin_clear, self.trials_done))
         return out
 
     @property

@@ -32,7 +32,7 @@ from controller.jobs.eval_report import (clutter_table, group_runs, level_of, pl
                                          single_table)
 from controller.cycle.listener import CycleListener
 from controller.cycle.scoreboard import Scoreboard
-from controller.cycle.metrics import totals, wilson
+from controller.cycle.metrics import bin_clear_figures, totals, wilson
 from controller.listeners.results import prepare_out_dir, results_document, write_results
 from controller.jobs.session import CellSession
 
@@ -132,9 +132,7 @@ def _clutter_document(base: Config, protocol: dict[str, Any], trials: list[dict[
     t["declutter_rate_ci95"] = list(wilson(removed, placed))
     t["trials"] = len(trials)
     # as the run's totals count them (Scoreboard.totals): how many trials ended with the bin clear
-    t["trials_bin_clear"] = sum(tr.get("reason") == "bin_clear" for tr in trials)
-    t["bin_clear_rate"] = t["trials_bin_clear"] / len(trials) if trials else 0.0
-    t["bin_clear_rate_ci95"] = list(wilson(t["trials_bin_clear"], len(trials)))
+    t.update(bin_clear_figures(sum(tr.get("reason") == "bin_clear" for tr in trials), len(trials)))
     per_seed = {}
     for seed in protocol["seeds"]:
         mine = [tr for tr in trials if tr["seed"] == seed]
