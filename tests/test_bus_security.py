@@ -1,5 +1,6 @@
 """Who may command the cell (docs/bus.md, Security): TLS with certificates this test makes, Zenoh's
-access control from `[bus] commanders`, and the warning for a cell exposed without TLS.
+access control from `[bus] commanders`, the signed commands that such a cell takes only, and the warning
+for a cell exposed without TLS.
 
 A real cell (`run_job` on a thread) listens on tls/127.0.0.1 and tcp/127.0.0.1; the clients are the
 real `graspcell send` / `watch` (through `cli.main` and `watch()`) and a plain zenoh query."""
@@ -17,17 +18,22 @@ from controller.bus.session import BusSession, SessionPlan, client_plan, peer_pl
 from controller.bus.config import BusTlsConfig
 from controller.bus.security import exposed_without_tls
 from controller.cli.main import main
+from controller.jobs.send import ask
 from controller.jobs.watch import watch
 from tests.bus_support import CellThread, endpoint, free_port, bus_logging  # noqa: F401 (autouse)
 from tests.test_bus_live import live_config
-from tests.tls_support import make_pki
+from benchmarks.tls_pki import make_identity, make_pki
 
 CELL = "tlscell"
 
 
 @pytest.fixture(scope="module")
 def pki(tmp_path_factory):
-    return make_pki(tmp_path_factory.mktemp("pki"), [CELL, "operator", "visitor"])
+    directory = tmp_path_factory.mktemp("pki")
+    ca, ids = make_pki(directory, [CELL, "operator", "visitor"])
+    for first, second in (("operator", "visitor"), ("visitor", "operator")):   # issue 26 item 19
+        ids[f"{first}+{second}"] = make_identity(directory, f"{first}+{second}", subject=f"/CN={first}/CN={second}")
+    return ca, ids
 
 
 @pytest.fixture
@@ -88,6 +94,32 @@ def test_only_a_listed_certificate_commands_and_an_unlisted_peer_still_watches(t
     rc, out, _ = send(capsys, tls, "status", *as_client(pki, "operator"))
     assert rc == 0 and json.loads(out)["ok"] is True
     rc, out, _ = send(capsys, tls, "stop", *as_client(pki, "operator"))
+    assert rc == 0 and json.loads(out)["ok"] is True
+    cell.join()
+
+
+@pytest.mark.zenoh
+def test_a_certificate_with_two_common_names_passes_the_acl_but_the_cell_refuses_its_commands(tls_cell, pki, capsys):
+    """Zenoh names a peer by the first CN of its certificate: `CN=operator, CN=visitor` passes the ACL as
+    `operator`. The cell's own check of the command's signature refuses a subject with two CNs."""
+    cell, tls, _ = tls_cell
+    rc, out, err = send(capsys, tls, "stop", *as_client(pki, "operator+visitor"))
+    reply = json.loads(out)
+    assert rc == 2 and not reply["ok"] and "2 common names (CN=operator, CN=visitor)" in reply["error"], reply
+    # the cell (on a thread here, logging to the same stderr) logs its refusal; send says it in one line
+    assert "command refused" in err and err.splitlines()[-1].startswith("graspcell send: tlscell refused stop: auth: "), err
+    rc, _, err = send(capsys, tls, "stop", *as_client(pki, "visitor+operator"))   # the ACL reads visitor: dropped
+    assert rc == 1 and "gave no reply" in err, err
+    # a tool that shows the operator's certificate on the link but does not sign: refused by the cell
+    with BusSession.open(client_plan([tls], tls=client_tls(pki, "operator")), name="unsigned") as bus:
+        reply = ask(bus.session, CELL, "stop", {})
+    assert not reply["ok"] and "takes signed commands only" in reply["error"], reply
+    out = io.StringIO()   # the cell keeps cycling after the refused stops
+    watch(connect=[tls], cell=CELL, fmt="json", count=20, duration_s=20, out=out, tls=client_tls(pki, "visitor"))
+    seen = [json.loads(line) for line in out.getvalue().splitlines()]
+    attempts = [m["attempt"] for m in seen if m["schema"] == "graspcell.attempt/1"]
+    assert len(set(attempts)) >= 2 and all(m.get("state") != "done" for m in seen), seen
+    rc, out, _ = send(capsys, tls, "stop", *as_client(pki, "operator"))   # send signs with --tls-cert/--tls-key
     assert rc == 0 and json.loads(out)["ok"] is True
     cell.join()
 
@@ -175,11 +207,10 @@ def test_listening_beyond_loopback_without_tls_warns_in_one_line_at_start(pki):
     assert warnings[0]["endpoints"] == ["tcp/192.0.2.1:0"] and "commanders" in warnings[0]["fix"]
 
 
-@pytest.mark.zenoh
-def test_a_cell_behind_a_tls_hub_judges_commands_by_the_hub_that_forwards_them(tmp_path, capsys):
-    """Two cells on one tls/ port: the second falls back to the first (the hub) over TLS. Zenoh's ACL sees
-    the neighbour link, so the second cell must list the hub's CN to take commands the hub forwards."""
-    ca, ids = make_pki(tmp_path, ["hub", "second", "operator"])
+def one_tls_port(tmp_path, names: list[str]):
+    """Cells sharing one tls/ port (the first to start is the hub, the others fall back to it): the port,
+    its endpoint, `cell(name, commanders)` (a config) and `who(name)` (send's --tls-* for that name)."""
+    ca, ids = make_pki(tmp_path, names)
     port = free_port()
     hub_ep = f"tls/127.0.0.1:{port}"
 
@@ -188,7 +219,18 @@ def test_a_cell_behind_a_tls_hub_judges_commands_by_the_hub_that_forwards_them(t
             "listen": [hub_ep], "hub_fallback": True, "commanders": commanders,
             "tls": {"ca": ca, "certificate": ids[name].certificate, "private_key": ids[name].private_key}})
 
-    operator = ["--tls-ca", ca, "--tls-cert", ids["operator"].certificate, "--tls-key", ids["operator"].private_key]
+    def who(name: str) -> list[str]:
+        return ["--tls-ca", ca, "--tls-cert", ids[name].certificate, "--tls-key", ids[name].private_key]
+
+    return port, hub_ep, cell, who
+
+
+@pytest.mark.zenoh
+def test_a_cell_behind_a_tls_hub_judges_commands_by_the_hub_that_forwards_them(tmp_path, capsys):
+    """Two cells on one tls/ port: the second falls back to the first (the hub) over TLS. Zenoh's ACL sees
+    the neighbour link, so the second cell must list the hub's CN to take commands the hub forwards."""
+    port, hub_ep, cell, who = one_tls_port(tmp_path, ["hub", "second", "operator"])
+    operator = who("operator")
     hub = CellThread(cell("hub", ["operator"]), forever=True).start(listening_on=port)
     try:
         strict = CellThread(cell("second", ["operator"]), forever=True).start()
@@ -202,5 +244,23 @@ def test_a_cell_behind_a_tls_hub_judges_commands_by_the_hub_that_forwards_them(t
         rc, out, _ = send(capsys, hub_ep, "stop", *operator, cell="second")
         assert rc == 0 and json.loads(out)["ok"]
         trusting.join()
+    finally:
+        hub.abandon()
+
+
+@pytest.mark.zenoh
+def test_behind_a_hub_that_checks_nothing_the_cell_judges_who_signed_not_the_hub(tmp_path, capsys):
+    """The hub lists no commanders, so its ACL lets any of its TLS clients' commands through, and the second
+    cell's ACL sees only the hub's link (CN=hub, listed). The signature still names who sent the command."""
+    port, hub_ep, cell, who = one_tls_port(tmp_path, ["hub", "second", "operator", "visitor"])
+    hub = CellThread(cell("hub", []), forever=True).start(listening_on=port)
+    try:
+        second = CellThread(cell("second", ["operator", "hub"]), forever=True).start()
+        rc, out, _ = send(capsys, hub_ep, "stop", *who("visitor"), cell="second")
+        reply = json.loads(out)
+        assert rc == 2 and "CN 'visitor' is not in this cell's [bus] commanders" in reply["error"], reply
+        rc, out, _ = send(capsys, hub_ep, "stop", *who("operator"), cell="second")
+        assert rc == 0 and json.loads(out)["ok"]
+        second.join()
     finally:
         hub.abandon()

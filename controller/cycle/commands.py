@@ -46,6 +46,7 @@ ALREADY = "already requested"
 class Request:
     kind: str                         # pause, resume, stop, reset, gripper, policy
     args: dict[str, Any] = field(default_factory=dict)
+    auth: Any = None                  # the payload's signature, as sent (controller/bus/signing.py)
 
 
 class CommandQueue:
@@ -353,15 +354,21 @@ def parse_command(payload: bytes | str | None) -> Request:
     for name, value in args.items():
         if value is not None and not isinstance(value, str):
             raise CommandError(f"{kind}: argument '{name}' must be a string, got {type(value).__name__}")
-    return Request(kind, dict(args))
+    return Request(kind, dict(args), body.get("auth"))
+
+
+Verify = Callable[[str, "dict[str, Any]", Any], "str | None"]
+"""Who may command: (command, args, auth) -> None, or the refusal (signing.CommandVerifier.check)."""
 
 
 class CommandDesk:
-    """Checks a command against the runner's latest view, queues it, and says whether and when it applies."""
+    """Checks a command against the runner's latest view, queues it, and says whether and when it applies.
+    With `verify` (a cell with `[bus] commanders`), a command is first checked for its signature."""
 
-    def __init__(self, commands: CommandQueue, status: Callable[[], dict[str, Any]]):
+    def __init__(self, commands: CommandQueue, status: Callable[[], dict[str, Any]], verify: Verify | None = None):
         self.commands = commands
         self._status = status
+        self._verify = verify
 
     def handle(self, payload: bytes | str | None) -> dict[str, Any]:
         """The reply body: `ok`, `error`, `command` and, when ok, `applies` (or the status)."""
@@ -372,6 +379,9 @@ class CommandDesk:
         except Exception as exc:  # noqa: BLE001 - no payload may go unanswered
             return {"ok": False, "error": f"internal error: {type(exc).__name__}", "command": None}
         try:
+            refused = self._verify(request.kind, request.args, request.auth) if self._verify else None
+            if refused:
+                return {"ok": False, "error": refused, "command": request.kind}
             return {"ok": True, "error": None, "command": request.kind, **self._act(request)}
         except (CommandError, ConfigError) as exc:
             return {"ok": False, "error": str(exc), "command": request.kind}

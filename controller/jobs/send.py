@@ -8,6 +8,8 @@
     graspcell send cell0 stop --connect tls/10.0.0.5:7447 --tls-ca ca.pem --tls-cert operator.pem --tls-key operator.key
 
 Exit 0 only when the reply says ok; 1 when it says no or no cell answered; 2 for bad arguments.
+With --tls-cert and --tls-key every command is signed with them (controller/bus/signing.py): a cell with
+`[bus] commanders` takes signed commands only.
 """
 
 from __future__ import annotations
@@ -15,11 +17,14 @@ from __future__ import annotations
 import json
 import re
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from controller.cycle.commands import COMMANDS
 from controller.config.compose import CELL_ID_PATTERN
 from adapters.core.errors import BadInput, BusError, CommandError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from controller.bus.signing import Signer
 
 
 def parse_args(words: list[str]) -> dict[str, Any]:
@@ -46,25 +51,28 @@ def parse_args(words: list[str]) -> dict[str, Any]:
 def send(cell: str, command: str, args: dict[str, Any], *, connect: list[str], mode: str = "client",
          timeout_s: float = 5.0, tls=None) -> dict[str, Any]:
     """The cell's reply (a graspcell.reply/1 or, for `info`, graspcell.info/1 message); `tls` from
-    `bus_security.client_tls`."""
+    `bus_security.client_tls`: with a client certificate, the command is signed with it."""
     from controller.bus.session import BusSession, client_plan
+    from controller.bus.signing import Signer
 
     if not re.match(CELL_ID_PATTERN, cell):
         raise BadInput(f"CELL '{cell}': a cell id is letters, digits, '-' and '_'")
     if command not in COMMANDS and command != "info":
         raise CommandError(f"COMMAND '{command}': unknown; known: {', '.join(COMMANDS)}, info")
+    # read before connecting, so a bad file is one line at once; it signs when the query goes out
+    signer = Signer.from_files(tls.certificate, tls.private_key) if tls is not None and tls.certificate else None
     with BusSession.open(client_plan(connect, mode, timeout_s, tls), name="send") as bus:
-        return ask(bus.session, cell, command, args, timeout_s=timeout_s, where=", ".join(connect))
+        return ask(bus.session, cell, command, args, timeout_s=timeout_s, where=", ".join(connect), signer=signer)
 
 
 def ask(session, cell: str, command: str, args: dict[str, Any], *, timeout_s: float = 5.0,
-        where: str = "the bus") -> dict[str, Any]:
+        where: str = "the bus", signer: "Signer | None" = None) -> dict[str, Any]:
     """One command (or `info`) to `cell` over an open zenoh session; its reply, decoded. BusError when
-    no cell answers. Also what the dashboard's buttons go through (controller/dashboard/feed.py)."""
+    no cell answers. Also what the dashboard's buttons go through (controller/dashboard/feed.py).
+    `signer` (signing.Signer) signs the command once the cell's queryable is matched, so `t` is fresh."""
     from controller.bus.session import keys
 
     key = keys.info(cell) if command == "info" else keys.cmd(cell)
-    payload = None if command == "info" else json.dumps({"command": command, "args": args})
     querier = session.declare_querier(key, timeout=timeout_s)
     try:
         # Declarations propagate asynchronously: a query sent before the cell's queryable is
@@ -75,6 +83,10 @@ def ask(session, cell: str, command: str, args: dict[str, Any], *, timeout_s: fl
                 raise BusError(f"no cell '{cell}' on the bus at {where} within {timeout_s:g} s; "
                                "is `graspcell run` running (with [bus] enabled)?")
             time.sleep(0.005)
+        payload = None
+        if command != "info":
+            request = {"command": command, "args": args}
+            payload = json.dumps(signer.sign(request, cell) if signer is not None else request)
         for reply in querier.get(payload=payload):
             if reply.ok is not None:
                 return json.loads(reply.ok.payload.to_string())

@@ -41,7 +41,7 @@ class BusPublisher(CycleListener):
         self.cell = cfg.cell.id
         self.seq = msgs.Sequencer()
         self.commands = commands
-        self.desk = CommandDesk(commands, self._status)
+        self.desk: CommandDesk | None = None   # on run start: its signature check reads [bus.tls] ca
         self._pubs: dict[str, Publisher] = {}
         self._last: dict[str, dict[str, Any]] = {}   # status key -> its last message (late joiners)
         self._lock = threading.Lock()
@@ -59,6 +59,7 @@ class BusPublisher(CycleListener):
                           "eclipse-zenoh": _version("eclipse-zenoh"),
                           "python-statemachine": _version("python-statemachine")}
         c = self.cell
+        self.desk = CommandDesk(self.commands, self._status, verify=self._command_check())
         for key in (keys.state(c), keys.attempt(c), keys.summary(c)):
             self._pubs[key] = self.bus.publisher(key, reliable=True)
         self.bus.queryable(keys.cmd(c), self._on_cmd)
@@ -72,6 +73,15 @@ class BusPublisher(CycleListener):
         if self.bus_cfg.match_wait_s > 0 and self.bus.connected():
             matched = self.bus.wait_matched(self._pubs[keys.state(c)], self.bus_cfg.match_wait_s)
             log.debug("state subscribers", matched=matched)
+
+    def _command_check(self):
+        """With `[bus] commanders`, every command must be signed by one of them: Zenoh's ACL (the first gate)
+        names a peer by the first CN of its certificate and sees only the neighbour link (docs/bus.md)."""
+        if not self.bus_cfg.commanders:
+            return None
+        from controller.bus.signing import CommandVerifier
+
+        return CommandVerifier.from_files(self.cell, self.bus_cfg.tls.ca, self.bus_cfg.commanders).check
 
     def on_run_end(self, view: CycleView, totals: dict[str, Any]) -> None:
         log.debug("bus publisher done", published=self.published, put_errors=self._put_errors)
