@@ -3,7 +3,7 @@
 in a dataset, concurrent writers, a full disk, numbers from outside, and rogue publishers.
 
     .venv/bin/python benchmarks/hostile.py [--seed 0] [--quick]
-        [--parts collect daemon seq commands files writers disk numbers rogue]
+        [--parts collect daemon seq commands files writers disk numbers rogue commanders]
 
 1. collect: `graspcell collect` (config/scripted.toml, paced to <= ~250 attempts/s, a shard every 20
    attempts) killed with SIGKILL at seeded random moments, each kill followed by `--resume`; after each
@@ -32,6 +32,11 @@ in a dataset, concurrent writers, a full disk, numbers from outside, and rogue p
 9. rogue (benchmarks/hostile_rogue.py): a rogue Zenoh peer publishing malformed status messages on a
    live cell's bus, a `watch --format json` and a dashboard reading it; then clients resetting early;
    then malformed dataset-attempt messages on a `collect --workers 1` recorder's key.
+10. commanders (benchmarks/hostile_commanders.py; issue 26 item 19): a cell on tls/ with `[bus] commanders`
+   gets commands from certificates with two CNs (operator first, visitor first, both in one RDN),
+   unsigned, tampered, replayed, stale, expired, of another CA and signed for another cell: each must be
+   refused with its reason (or dropped by Zenoh's ACL), the cell still cycling, the operator's stop taken.
+   A few seconds; `--parts commanders --results benchmarks/results/hostile_commanders.json` runs it alone.
 
 Deterministic given --seed: the kill moments and the payloads (the timings they land on are the
 machine's). Full size about 7 minutes on 2 busy cores (issue 26's parts included). Writes
@@ -52,6 +57,7 @@ from pathlib import Path
 from support import ROOT  # noqa: E402
 
 from hostile_bus import probe_commands, probe_seq  # noqa: E402
+from hostile_commanders import probe_commanders  # noqa: E402
 from hostile_files import probe_disk, probe_files, probe_numbers, probe_writers  # noqa: E402
 from hostile_kills import probe_collect, probe_daemon  # noqa: E402
 from hostile_rogue import probe_rogue  # noqa: E402
@@ -60,7 +66,7 @@ SIZES = {   # full, quick
     "collect_kills": (30, 5), "collect_target": (4000, 800), "daemon_kills": (20, 4),
     "seq_s": (90.0, 10.0), "commands": (1000, 200), "rogue": (2000, 300), "resets": (500, 100),
 }
-PARTS = ("collect", "daemon", "seq", "commands", "files", "writers", "disk", "numbers", "rogue")
+PARTS = ("collect", "daemon", "seq", "commands", "files", "writers", "disk", "numbers", "rogue", "commanders")
 
 
 def _collect_row(c: dict) -> str:
@@ -108,11 +114,19 @@ def _rogue_row(r: dict) -> str:
             f"collect rc {r['fleet']['collect_rc']}, {r['fleet']['attempts']}/{r['fleet']['target']} attempts")
 
 
+def _commanders_row(c: dict) -> str:
+    failed = [r["case"] for r in c["cases"] if not r["ok"]]
+    return (f"{len(c['cases'])} cases: {c['refused_with_reason']} refused with their reason, {c['dropped_by_acl']} "
+            f"dropped by the ACL, accepted {len(c['accepted'])}; attempts {c['attempt_before_after'][0]} -> "
+            f"{c['attempt_before_after'][1]}; operator's stop {'taken' if c['operator_stop_ok'] else 'NOT taken'}, "
+            f"rc {c['cell_rc']}" + (f"; failed: {', '.join(failed)}" if failed else ""))
+
+
 ROWS = {"collect": ("collect kill -9", _collect_row), "daemon": ("daemon kill -9", _daemon_row),
         "seq": ("seq gaps", _seq_row), "commands": ("malformed commands", _commands_row),
         "files": ("hostile files", _cases_row), "writers": ("concurrent writers", _cases_row),
         "disk": ("full disk", _cases_row), "numbers": ("numbers from outside", _cases_row),
-        "rogue": ("rogue publishers", _rogue_row)}
+        "rogue": ("rogue publishers", _rogue_row), "commanders": ("commanders that are not", _commanders_row)}
 
 
 def _table(doc: dict) -> str:
@@ -162,6 +176,8 @@ def main() -> None:
             doc["numbers"] = probe_numbers(work)
         if "rogue" in args.parts:
             doc["rogue"] = probe_rogue(work, rng["rogue"], size["rogue"], size["resets"])
+        if "commanders" in args.parts:
+            doc["commanders"] = probe_commanders(work)
     doc["wall_s"] = round(time.monotonic() - t0, 1)
     doc["ok"] = all(doc[p]["ok"] for p in args.parts)
     args.results.parent.mkdir(parents=True, exist_ok=True)

@@ -44,9 +44,11 @@ def make_pki(directory: Path, names: list[str]) -> tuple[str, dict[str, Identity
 
 def make_identity(directory: Path, name: str, subject: str | None = None, extensions: str = _EXTENSIONS) -> Identity:
     """`name.pem` and `name.key`, signed by the CA `make_pki` wrote into `directory`; `subject` in openssl's
-    `-subj` form (default `/CN=name`), so `/CN=operator/CN=visitor` makes a subject with two CNs."""
+    `-subj` form (default `/CN=name`), so `/CN=operator/CN=visitor` makes a subject with two CNs
+    (`/CN=operator+CN=visitor`: both in one multi-valued RDN)."""
     (directory / f"{name}.ext").write_text(extensions)
-    _openssl("req", *_EC, "-keyout", f"{name}.key", "-out", f"{name}.csr", "-subj", subject or f"/CN={name}",
+    multi = ["-multivalue-rdn"] if subject and "+" in subject else []   # /CN=a+CN=b: two CNs in one RDN
+    _openssl("req", *_EC, *multi, "-keyout", f"{name}.key", "-out", f"{name}.csr", "-subj", subject or f"/CN={name}",
              cwd=directory)
     _openssl("x509", "-req", "-in", f"{name}.csr", "-CA", "ca.pem", "-CAkey", "ca.key", "-CAcreateserial",
              "-out", f"{name}.pem", "-days", "2", "-extfile", f"{name}.ext", cwd=directory)

@@ -30,6 +30,7 @@ def pki(tmp_path_factory):
     ca, ids = make_pki(d, ["operator", "visitor"])
     ids["operator+visitor"] = make_identity(d, "operator+visitor", subject="/CN=operator/CN=visitor")
     ids["visitor+operator"] = make_identity(d, "visitor+operator", subject="/CN=visitor/CN=operator")
+    ids["one-rdn"] = make_identity(d, "one-rdn", subject="/CN=operator+CN=visitor")   # one multi-valued RDN
     ids["expired"] = make_expired(d, "expired")
     other = tmp_path_factory.mktemp("other-ca")
     _, others = make_pki(other, ["operator"])
@@ -67,7 +68,7 @@ def test_a_listed_commanders_signature_is_taken_once(pki):
     assert check(v, signed(pki)) is None        # a new signature of the same command is a new command
 
 
-@pytest.mark.parametrize("who", ["operator+visitor", "visitor+operator"])
+@pytest.mark.parametrize("who", ["operator+visitor", "visitor+operator", "one-rdn"])
 def test_a_certificate_with_two_common_names_is_refused_whichever_comes_first(pki, who):
     why = refused(verifier(pki), signed(pki, who), "has 2 common names")
     assert "CN=operator" in why and "CN=visitor" in why and "exactly one" in why
