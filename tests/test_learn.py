@@ -132,3 +132,16 @@ def test_the_promotion_rule(k1, n1, k2, n2, higher):
 def test_learn_threads_default_to_the_free_cores():
     assert LearnPlan(rounds=1, attempts_per_round=1).threads == min(2, os.cpu_count() or 1)
     assert learn_mod.COST_S.keys() >= {"collect", "train", "eval", "promote"}
+
+
+@pytest.mark.parametrize("extra, shown", [((), False), (("--log-level", "info"), True)])
+def test_the_steps_info_lines_stay_out_of_the_progress_unless_asked(tmp_path, capsys, monkeypatch, extra, shown):
+    import structlog
+
+    def fake_learn(cfg, plan, out, **_kw):   # what an evaluation step logs for every attempt
+        structlog.get_logger("graspcell.runner").info("attempt", outcome="success")
+
+    monkeypatch.setattr(learn_mod, "learn", fake_learn)
+    assert _cli(tmp_path / "o", *extra) == 0
+    printed = capsys.readouterr()
+    assert ("attempt" in printed.err) is shown, printed.err

@@ -47,6 +47,12 @@ def dispatch(args: argparse.Namespace) -> int:
     from controller.jobs.learn import LearnPlan, learn
 
     cfg = resolve_config(args, {})
+    if args.log_level is None:
+        # the steps' own info lines (every attempt of every evaluation) would bury the progress bars,
+        # as for `reproduce`: warnings and errors still show; --log-level info brings them back
+        from controller.jobs import logs
+
+        logs.configure(args.log_format or cfg.log.format, "warning")
     given = {f.name: getattr(args, f.name) for f in dc.fields(LearnPlan) if getattr(args, f.name) is not None}
     for name in ("data", "selection_seeds"):
         if name in given:
