@@ -264,3 +264,23 @@ def test_behind_a_hub_that_checks_nothing_the_cell_judges_who_signed_not_the_hub
         second.join()
     finally:
         hub.abandon()
+
+
+@pytest.mark.zenoh
+def test_the_dashboard_reaches_a_tls_cell_and_its_buttons_sign_with_its_certificate(tls_cell, pki):
+    """`graspcell dashboard --tls-*`: the feed's session is on TLS and its commands are signed; without a
+    client certificate the cell (mutual TLS) cannot be reached at all."""
+    from controller.dashboard.board import Board
+    from controller.dashboard.feed import Feed
+
+    cell, tls, _ = tls_cell
+    feed = Feed(Board(), [tls], tls=client_tls(pki, "operator"))
+    feed.start()
+    try:
+        assert feed.wait_open(10.0)
+        assert feed.command(CELL, "status", {})["ok"] is True
+        stopped = feed.command(CELL, "stop", {})
+        assert stopped["ok"] is True, stopped
+    finally:
+        feed.close()
+    cell.join()

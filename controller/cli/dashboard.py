@@ -3,6 +3,8 @@
     graspcell dashboard                                   # http://127.0.0.1:8080/, cells via the local hub
     graspcell dashboard --listen 127.0.0.1:0              # any free port (printed)
     graspcell dashboard --connect tcp/10.0.0.5:7447       # cells reporting to a router elsewhere
+    graspcell dashboard --connect tls/10.0.0.5:7448 --tls-ca ca.pem --tls-cert shift-lead.pem --tls-key shift-lead.key
+                                                          # a cell on TLS; its buttons sign with that certificate
 
 A bus client only: it subscribes and queries like `graspcell watch` and `send`; the cells do not know
 it exists. Ctrl-C or SIGTERM ends it (exit 0): the server and the bus session are closed first.
@@ -43,13 +45,15 @@ def parse_listen(text: str) -> tuple[str, int]:
 def run(args: argparse.Namespace, connect: list[str], out=None) -> int:
     """Serve until Ctrl-C or `--for`; prints the page's address first."""
     from adapters.core.errors import BadInput
+    from controller.bus.security import client_tls
     from controller.dashboard.server import serving
 
     out = out or sys.stdout
     if args.duration is not None and args.duration <= 0:
         raise BadInput(f"--for {args.duration}: must be positive")
     address = parse_listen(args.listen)
-    with serving(address, connect, mode=args.mode) as server:
+    tls = client_tls(connect, args.tls_ca, args.tls_cert, args.tls_key)
+    with serving(address, connect, mode=args.mode, tls=tls) as server:
         if address[0] not in ("127.0.0.1", "localhost", "::1"):
             print(f"graspcell dashboard: listening on {args.listen}, beyond loopback: anyone who reaches it can "
                   "pause and stop the cells", file=sys.stderr)

@@ -36,11 +36,19 @@ MAX_PICTURE_BYTES = 8 << 20   # a 1280x720 frame is ~100 KB as JPEG; every page 
 
 
 class Feed:
-    def __init__(self, board: Board, connect: list[str], mode: str = "client", command_timeout_s: float = 5.0):
+    def __init__(self, board: Board, connect: list[str], mode: str = "client", command_timeout_s: float = 5.0,
+                 tls=None):
+        """`tls` (`bus_security.client_tls`): reach cells on tls/ endpoints; with a client certificate
+        the page's commands are signed with it, as a cell with `[bus] commanders` requires."""
+        from controller.bus.signing import Signer
+
         self.board = board
         self.connect = list(connect)
         self.mode = mode
         self.command_timeout_s = command_timeout_s
+        self.tls = tls
+        # read before the session opens: a bad file is one line at start, not a failing button later
+        self._signer = Signer.from_files(tls.certificate, tls.private_key) if tls is not None and tls.certificate else None
         self._bus = None
         self._closing = threading.Event()
         self._opened = threading.Event()
@@ -66,7 +74,7 @@ class Feed:
     def _open_loop(self) -> None:
         from controller.bus.session import BusSession, SessionPlan
 
-        plan = SessionPlan(self.mode, [], self.connect, False, True, 1.0)
+        plan = SessionPlan(self.mode, [], self.connect, False, True, 1.0, tls=self.tls)
         said = None
         while not self._closing.is_set():
             try:
@@ -139,4 +147,4 @@ class Feed:
         if self._bus is None:
             raise BusError(f"not connected to the bus yet ({', '.join(self.connect)})")
         return ask(self._bus.session, cell, command, args, timeout_s=self.command_timeout_s,
-                   where=", ".join(self.connect))
+                   where=", ".join(self.connect), signer=self._signer)

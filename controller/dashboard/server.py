@@ -80,14 +80,15 @@ class DashboardServer(ThreadingHTTPServer):
 
 
 @contextmanager
-def serving(address: tuple[str, int], connect: list[str], mode: str = "client", command_timeout_s: float = 5.0):
+def serving(address: tuple[str, int], connect: list[str], mode: str = "client", command_timeout_s: float = 5.0,
+            tls=None):
     """The dashboard running: its feed on the bus and its HTTP server on a thread each; everything
     closed on exit. BadInput when `address` cannot be listened on. `command_timeout_s`: how long a
-    button waits for its cell."""
+    button waits for its cell; `tls`: the feed's (Feed)."""
     from controller.dashboard.feed import Feed
 
     board = Board()
-    feed = Feed(board, connect, mode=mode, command_timeout_s=command_timeout_s)
+    feed = Feed(board, connect, mode=mode, command_timeout_s=command_timeout_s, tls=tls)
     try:
         server = DashboardServer(address, board, feed)
     except OSError as exc:
