@@ -268,8 +268,8 @@ def test_behind_a_hub_that_checks_nothing_the_cell_judges_who_signed_not_the_hub
 
 @pytest.mark.zenoh
 def test_the_dashboard_reaches_a_tls_cell_and_its_buttons_sign_with_its_certificate(tls_cell, pki):
-    """`graspcell dashboard --tls-*`: the feed's session is on TLS and its commands are signed; without a
-    client certificate the cell (mutual TLS) cannot be reached at all."""
+    """`graspcell dashboard --tls-*`: the feed's session is on TLS and its commands are signed (before, it
+    took the options and ignored them: no session reached the cell, and an unsigned stop is refused)."""
     from controller.dashboard.board import Board
     from controller.dashboard.feed import Feed
 
