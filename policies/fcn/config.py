@@ -37,6 +37,17 @@ class LearnedPolicyConfig(PolicyConfig):
     floor being the farthest thing in the bin): a grasp there closes on nothing. Measured: 48 of the 59
     empty grasps of a model trained on guided data alone were centred on the floor (docs/results.md).
     None or 0: off (no depth image: off too)."""
+    fit_check: bool = False
+    """Drop grasps where what stands under the centre does not fit between the open fingers, judged on
+    the depth along the closing line (policies.base.fits_between_fingers): the flat cracker box, 158 mm
+    under 150 mm fingers, took 48 of the D435 model's 288 grasps on fresh scenes (8 succeeded: the box
+    on its side). Off unless set: config/default.toml turns it on (chosen on the selection scenes,
+docs/results.md); the paper's protocol (`graspcell reproduce`) offered every grasp."""
+    fit_margin_m: float = Field(default=0.01, ge=0, le=0.1)
+    """With `fit_check`: what fits has this to spare on each side (`truth`'s `margin_m`)."""
+    fit_insertion_m: float = Field(default=0.05, ge=0, le=0.15)
+    """With `fit_check`: how far under the top seen at the centre the fingertips go (the world's
+    `insertion_m`; `truth`'s `insertion_m`)."""
     min_score: float | None = Field(default=None, ge=0, le=1)
     """Offer only grasps the model gives at least this success probability: below it the cell ends
     the trial `no_grasp` instead of spending attempts it expects to fail (an object no top-down grasp

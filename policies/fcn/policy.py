@@ -23,7 +23,7 @@ from adapters.core.config import CellContext
 from adapters.core.values import Observation
 from adapters.core.errors import ModelFileError
 from policies.angles import N_BINS, bins_to_angles
-from policies.base import Grasp, Policy, QualityMap, above_floor, open_fingers_inside
+from policies.base import Grasp, Policy, QualityMap, above_floor, fits_between_fingers, open_fingers_inside
 from policies.fcn.config import FcnPolicyConfig
 from policies.config import model_path
 from policies.fcn.checkpoint import load_model
@@ -101,8 +101,18 @@ class FcnPolicy(Policy):
     def rank(self, observation: Observation) -> list[Grasp]:
         probs, us, vs = self.success_map(observation)
         self.last_quality = QualityMap(probs, us, vs)
-        return ranked(probs.reshape(N_BINS, -1), *np.meshgrid(us, vs), observation, self.cfg.max_grasps,
-                      self.cfg.inside_bin, self.cfg.min_height_m, self.cfg.min_score)
+        grasps = ranked(probs.reshape(N_BINS, -1), *np.meshgrid(us, vs), observation, self.cfg.max_grasps,
+                        self.cfg.inside_bin, self.cfg.min_height_m, self.cfg.min_score)
+        return fitting(grasps, observation, self.cfg) if self.cfg.fit_check else grasps
+
+
+def fitting(grasps: list[Grasp], observation: Observation, cfg) -> list[Grasp]:
+    """`grasps` less those whose object does not fit between the open fingers (`[policy] fit_check`)."""
+    if not grasps:
+        return grasps
+    u, v, a = (np.array([getattr(g, f) for g in grasps]) for f in ("u", "v", "angle"))
+    keep = fits_between_fingers(observation, u, v, a, cfg.fit_margin_m, cfg.fit_insertion_m)
+    return [g for g, k in zip(grasps, keep) if k]
 
 
 def ranked(scores: np.ndarray, u: np.ndarray, v: np.ndarray, obs: Observation, limit: int,

@@ -26,7 +26,7 @@ from adapters.core.values import Observation
 from policies.angles import N_BINS
 from policies.base import Grasp, above_floor
 from policies.fcn.config import SamplingPolicyConfig
-from policies.fcn.policy import FcnPolicy, padded_region, ranked
+from policies.fcn.policy import FcnPolicy, fitting, padded_region, ranked
 
 
 def head_as_linear(head: torch.nn.Sequential) -> list[tuple | None]:
@@ -113,5 +113,6 @@ class SamplingPolicy(FcnPolicy):
             standing = above_floor(observation, us, vs, self.cfg.min_height_m)
             us, vs = us[standing], vs[standing]
         probs = self.score(self.crops(observation, us, vs)) if len(us) else np.empty((0, N_BINS))   # (N, 18)
-        return ranked(probs.T, us, vs, observation, self.cfg.max_grasps, self.cfg.inside_bin,
-                      min_score=self.cfg.min_score)
+        grasps = ranked(probs.T, us, vs, observation, self.cfg.max_grasps, self.cfg.inside_bin,
+                        min_score=self.cfg.min_score)
+        return fitting(grasps, observation, self.cfg) if self.cfg.fit_check else grasps
