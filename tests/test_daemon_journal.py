@@ -195,9 +195,10 @@ def test_signal_handlers_only_ask_and_a_second_signal_ends_a_long_adapter_call_w
     caller = BoundedCaller(abort=commands.abort_requested)
     try:
         os.kill(os.getpid(), signal.SIGTERM)
-        assert [r.kind for r in commands.drain()] == ["stop"] and not commands.abort_requested.is_set()
+        stops = _eventually(lambda: commands.drain())   # the guard's thread acts on the signal
+        assert [r.kind for r in stops] == ["stop"] and not commands.abort_requested.is_set()
         os.kill(os.getpid(), signal.SIGTERM)
-        assert commands.abort_requested.is_set() and guard.interrupted
+        assert _eventually(commands.abort_requested.is_set) and guard.interrupted
         start = time.monotonic()
         with pytest.raises(Aborted, match="sleep"):
             caller.call(10.0, time.sleep, 5.0, state="approach")
@@ -278,6 +279,43 @@ def test_two_signals_during_a_hung_adapter_call_end_the_run_within_a_poll_with_i
     doc = json.loads((tmp_path / "results.json").read_text())
     assert [a["outcome"] for a in doc["attempts"]] == ["success", "success"]
     assert doc["attempts"] == _records(tmp_path / "attempts.jsonl")
+
+
+def _eventually(check, timeout_s: float = 2.0):
+    """`check()` once it is truthy (or its last value after `timeout_s`)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = check()
+        if value or time.monotonic() > deadline:
+            return value
+        time.sleep(0.005)
+
+
+_HOLDS_THE_LOG_LOCK = """
+import os, signal, sys, threading
+import structlog
+from structlog._output import _get_lock_for_file
+from controller.jobs.logs import configure
+from controller.cycle.signals import stop_on_signals
+configure("json", "info")
+stopped = threading.Event()
+guard = stop_on_signals(stopped.set)
+with _get_lock_for_file(sys.stderr):     # the main thread is writing a log line when the signal comes
+    os.kill(os.getpid(), signal.SIGTERM)
+    for _ in range(1000):                # bytecodes run: the handler runs here
+        pass
+print("stopped" if stopped.wait(5) else "not stopped", flush=True)
+"""
+
+
+def test_a_signal_that_comes_while_the_main_thread_writes_a_log_line_does_not_deadlock():
+    """The handler used to log "stop requested" itself: when the signal came while the main thread held
+    structlog's write lock (it logs every attempt), the handler waited for that lock forever (a daemon
+    that SIGTERM left hanging, about once in 40 runs of two SIGTERMs 50 ms apart)."""
+    proc = subprocess.run([sys.executable, "-c", _HOLDS_THE_LOG_LOCK], cwd=ROOT, capture_output=True, text=True,
+                          timeout=30)
+    assert proc.returncode == 0 and proc.stdout.strip() == "stopped", (proc.returncode, proc.stdout, proc.stderr)
+    assert "stop requested" in proc.stderr
 
 
 def test_two_signals_while_the_process_starts_ask_for_a_stop_and_a_stop_at_once():

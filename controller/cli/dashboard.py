@@ -13,6 +13,7 @@ it exists. Ctrl-C or SIGTERM ends it (exit 0): the server and the bus session ar
 from __future__ import annotations
 
 import argparse
+import queue
 import re
 import signal
 import sys
@@ -58,11 +59,11 @@ def run(args: argparse.Namespace, connect: list[str], out=None) -> int:
             print(f"graspcell dashboard: listening on {args.listen}, beyond loopback: anyone who reaches it can "
                   "pause and stop the cells", file=sys.stderr)
         print(f"graspcell dashboard: {server.url}  (cells via {', '.join(connect)})", file=out, flush=True)
-        done = threading.Event()
+        done: queue.SimpleQueue = queue.SimpleQueue()
         old = _on_signals(done) if threading.current_thread() is threading.main_thread() else None
         try:
-            done.wait(args.duration)
-        except KeyboardInterrupt:
+            done.get(timeout=args.duration)
+        except (queue.Empty, KeyboardInterrupt):
             pass
         finally:
             if old:
@@ -71,6 +72,8 @@ def run(args: argparse.Namespace, connect: list[str], out=None) -> int:
     return 0
 
 
-def _on_signals(done: threading.Event) -> dict:
-    """SIGINT and SIGTERM end the wait (a clean shutdown, exit 0) instead of killing the process (143)."""
-    return {s: signal.signal(s, lambda _n, _f: done.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+def _on_signals(done: queue.SimpleQueue) -> dict:
+    """SIGINT and SIGTERM end the wait (a clean shutdown, exit 0) instead of killing the process (143).
+    The handler only puts (a SimpleQueue's `put` takes no lock a signal could find held; an Event's
+    `set` does: controller/cycle/signals.py)."""
+    return {s: signal.signal(s, lambda n, _f: done.put(n)) for s in (signal.SIGINT, signal.SIGTERM)}
