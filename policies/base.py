@@ -142,14 +142,13 @@ def fits_between_fingers(observation: Observation, u: np.ndarray, v: np.ndarray,
     along the line, do not fit, and the fingers would come down on them. All True where the frame
     has no depth or does not say which fingers are mounted."""
     u, v, angle = np.broadcast_arrays(np.asarray(u, float), np.asarray(v, float), np.asarray(angle, float))
-    fits = np.ones(u.shape, bool)
     if observation.depth is None or observation.gripper is None or u.size == 0:
-        return fits
+        return np.ones(u.shape, bool)
     depth = observation.depth
     u0, v0, u1, v1 = observation.search_region
     floor = floor_depth(depth[v0:v1, u0:u1])
     if floor is None:
-        return fits
+        return np.ones(u.shape, bool)
     h, w = depth.shape
     ui = np.clip(np.rint(u).astype(int), 0, w - 1)
     vi = np.clip(np.rint(v).astype(int), 0, h - 1)
@@ -170,7 +169,7 @@ def fits_between_fingers(observation: Observation, u: np.ndarray, v: np.ndarray,
         high = np.isfinite(d) & (d > 0) & (floor - d > level[..., None])
         first_low = np.where(high.all(axis=-1), steps.size, np.argmin(high, axis=-1))
         ends = ends + np.append(steps, np.inf)[first_low]
-    return fits & (~known | (ends <= room_px))
+    return ~known | (ends <= room_px)
 
 
 #: half-sides of the windows searched, nearest first, for a depth where the grasp pixel has none

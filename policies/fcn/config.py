@@ -42,7 +42,7 @@ class LearnedPolicyConfig(PolicyConfig):
     the depth along the closing line (policies.base.fits_between_fingers): the flat cracker box, 158 mm
     under 150 mm fingers, took 48 of the D435 model's 288 grasps on fresh scenes (8 succeeded: the box
     on its side). Off unless set: config/default.toml turns it on (chosen on the selection scenes,
-docs/results.md); the paper's protocol (`graspcell reproduce`) offered every grasp."""
+    docs/results.md); the paper's protocol (`graspcell reproduce`) offered every grasp."""
     fit_margin_m: float = Field(default=0.01, ge=0, le=0.1)
     """With `fit_check`: what fits has this to spare on each side (`truth`'s `margin_m`)."""
     fit_insertion_m: float = Field(default=0.05, ge=0, le=0.15)

@@ -101,14 +101,14 @@ class FcnPolicy(Policy):
     def rank(self, observation: Observation) -> list[Grasp]:
         probs, us, vs = self.success_map(observation)
         self.last_quality = QualityMap(probs, us, vs)
-        grasps = ranked(probs.reshape(N_BINS, -1), *np.meshgrid(us, vs), observation, self.cfg.max_grasps,
-                        self.cfg.inside_bin, self.cfg.min_height_m, self.cfg.min_score)
-        return fitting(grasps, observation, self.cfg) if self.cfg.fit_check else grasps
+        return fitting(ranked(probs.reshape(N_BINS, -1), *np.meshgrid(us, vs), observation, self.cfg.max_grasps,
+                              self.cfg.inside_bin, self.cfg.min_height_m, self.cfg.min_score), observation, self.cfg)
 
 
 def fitting(grasps: list[Grasp], observation: Observation, cfg) -> list[Grasp]:
-    """`grasps` less those whose object does not fit between the open fingers (`[policy] fit_check`)."""
-    if not grasps:
+    """`grasps` less, with `[policy] fit_check`, those whose object does not fit between the open fingers.
+    After the ranking, on the best `max_grasps` only: the check walks the depth along each closing line."""
+    if not cfg.fit_check or not grasps:
         return grasps
     u, v, a = (np.array([getattr(g, f) for g in grasps]) for f in ("u", "v", "angle"))
     keep = fits_between_fingers(observation, u, v, a, cfg.fit_margin_m, cfg.fit_insertion_m)

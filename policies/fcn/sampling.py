@@ -113,6 +113,5 @@ class SamplingPolicy(FcnPolicy):
             standing = above_floor(observation, us, vs, self.cfg.min_height_m)
             us, vs = us[standing], vs[standing]
         probs = self.score(self.crops(observation, us, vs)) if len(us) else np.empty((0, N_BINS))   # (N, 18)
-        grasps = ranked(probs.T, us, vs, observation, self.cfg.max_grasps, self.cfg.inside_bin,
-                        min_score=self.cfg.min_score)
-        return fitting(grasps, observation, self.cfg) if self.cfg.fit_check else grasps
+        return fitting(ranked(probs.T, us, vs, observation, self.cfg.max_grasps, self.cfg.inside_bin,
+                              min_score=self.cfg.min_score), observation, self.cfg)
