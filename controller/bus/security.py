@@ -74,6 +74,16 @@ def add_tls_options(parser) -> None:
     parser.add_argument("--tls-key", metavar="FILE", help="the private key (PEM) of --tls-cert")
 
 
+def client_signer(tls: BusTlsConfig | None):
+    """The `signing.Signer` of a tool's client certificate (its files read now: a bad one is one
+    BadInput line before anything connects); None without one. `cryptography` is loaded only then."""
+    if tls is None or not tls.certificate:
+        return None
+    from controller.bus.signing import Signer
+
+    return Signer.from_files(tls.certificate, tls.private_key)
+
+
 def client_tls(connect: list[str], ca: str | None, certificate: str | None, key: str | None) -> BusTlsConfig | None:
     """The TLS of a tool (watch, send) from its `--tls-*` options; None when it uses none."""
     if bool(certificate) != bool(key):

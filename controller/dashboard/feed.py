@@ -25,6 +25,7 @@ import structlog
 
 from adapters.core.errors import BusError
 from controller.bus import messages as msgs
+from controller.bus.security import client_signer
 from controller.dashboard.board import Board
 from controller.jobs.watch import presence_message
 
@@ -40,15 +41,13 @@ class Feed:
                  tls=None):
         """`tls` (`bus_security.client_tls`): reach cells on tls/ endpoints; with a client certificate
         the page's commands are signed with it, as a cell with `[bus] commanders` requires."""
-        from controller.bus.signing import Signer
-
         self.board = board
         self.connect = list(connect)
         self.mode = mode
         self.command_timeout_s = command_timeout_s
         self.tls = tls
         # read before the session opens: a bad file is one line at start, not a failing button later
-        self._signer = Signer.from_files(tls.certificate, tls.private_key) if tls is not None and tls.certificate else None
+        self._signer = client_signer(tls)
         self._bus = None
         self._closing = threading.Event()
         self._opened = threading.Event()

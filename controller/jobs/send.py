@@ -52,15 +52,15 @@ def send(cell: str, command: str, args: dict[str, Any], *, connect: list[str], m
          timeout_s: float = 5.0, tls=None) -> dict[str, Any]:
     """The cell's reply (a graspcell.reply/1 or, for `info`, graspcell.info/1 message); `tls` from
     `bus_security.client_tls`: with a client certificate, the command is signed with it."""
+    from controller.bus.security import client_signer
     from controller.bus.session import BusSession, client_plan
-    from controller.bus.signing import Signer
 
     if not re.match(CELL_ID_PATTERN, cell):
         raise BadInput(f"CELL '{cell}': a cell id is letters, digits, '-' and '_'")
     if command not in COMMANDS and command != "info":
         raise CommandError(f"COMMAND '{command}': unknown; known: {', '.join(COMMANDS)}, info")
     # read before connecting, so a bad file is one line at once; it signs when the query goes out
-    signer = Signer.from_files(tls.certificate, tls.private_key) if tls is not None and tls.certificate else None
+    signer = client_signer(tls)
     with BusSession.open(client_plan(connect, mode, timeout_s, tls), name="send") as bus:
         return ask(bus.session, cell, command, args, timeout_s=timeout_s, where=", ".join(connect), signer=signer)
 
