@@ -28,8 +28,7 @@ from controller.cycle.listener import CycleListener  # noqa: E402
 from controller.cycle.runner import Runner  # noqa: E402
 from controller.jobs.collect import preset_path  # noqa: E402
 from controller.jobs.logs import configure  # noqa: E402
-
-MARGIN_M = 0.01   # the truth policy's margin: what fits has this to spare on each side
+from leftovers import MARGIN_M  # noqa: E402  (the truth policy's margin, as leftovers.py judges `too_wide`)
 
 
 def target_of(objects, u: float, v: float, camera, depth_m: float):

@@ -14,10 +14,10 @@ controller/cycle/bounded.py). A handler runs in the main thread between two of i
 takes no lock: it counts and hands the signal to a small thread (a `SimpleQueue`, whose `put` is
 safe in a handler), which logs and calls `stop` / `abort`. Logging or setting an `Event` from the
 handler itself deadlocked the process about once in 40 runs: the main thread held structlog's
-write lock (or the event's) when the signal came, and the handler waited for it forever. Nothing is raised inside whatever the main thread was doing, so no
-signal can cut a listener's hand-off or the writing of results in two. A job given no `abort` gets
-the old behaviour: the second signal raises KeyboardInterrupt (exit 130). Off the main thread
-nothing is installed (None).
+write lock (or the event's) when the signal came, and the handler waited for it forever. Nothing
+is raised inside whatever the main thread was doing, so no signal can cut a listener's hand-off or
+the writing of results in two. A job given no `abort` gets the old behaviour: the second signal
+raises KeyboardInterrupt (exit 130). Off the main thread nothing is installed (None).
 """
 
 from __future__ import annotations
