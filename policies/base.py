@@ -128,50 +128,6 @@ def above_floor(observation: Observation, u: np.ndarray, v: np.ndarray, min_heig
     return np.isfinite(d) & (d > 0) & (d < floor - min_height_m)
 
 
-FIT_STEP_PX = 2.0        # spacing of the depth samples along a grasp's closing line
-FIT_TOLERANCE_M = 0.01   # above where the fingertips go by more than this: the fingers would land on it
-
-
-def fits_between_fingers(observation: Observation, u: np.ndarray, v: np.ndarray, angle: np.ndarray,
-                         margin_m: float, insertion_m: float) -> np.ndarray:
-    """Per grasp: whether what stands under its centre fits between the open fingers, judged on the
-    depth image along its closing line. From the centre outwards on both sides, the run of pixels
-    higher than where the fingertips go (`insertion_m` under the top seen at the centre, plus
-    `FIT_TOLERANCE_M`, which the D435's 2-5 mm noise stays under) must end within the stroke less
-    `margin_m` a side: a flat cracker box (158 mm) under 150 mm fingers, or two objects touching
-    along the line, do not fit, and the fingers would come down on them. All True where the frame
-    has no depth or does not say which fingers are mounted."""
-    u, v, angle = np.broadcast_arrays(np.asarray(u, float), np.asarray(v, float), np.asarray(angle, float))
-    if observation.depth is None or observation.gripper is None or u.size == 0:
-        return np.ones(u.shape, bool)
-    depth = observation.depth
-    u0, v0, u1, v1 = observation.search_region
-    floor = floor_depth(depth[v0:v1, u0:u1])
-    if floor is None:
-        return np.ones(u.shape, bool)
-    h, w = depth.shape
-    ui = np.clip(np.rint(u).astype(int), 0, w - 1)
-    vi = np.clip(np.rint(v).astype(int), 0, h - 1)
-    centre = depth[vi, ui]
-    known = np.isfinite(centre) & (centre > 0)
-    top = np.where(known, floor - centre, 0.0)
-    level = np.maximum(top - insertion_m, 0.0) + FIT_TOLERANCE_M
-    cam = observation.camera
-    px_per_m = cam.metres_to_pixels(1.0, 1.0) / np.maximum(floor - top, 1e-3)   # at the top's distance
-    room_px = (observation.gripper.stroke_m - 2 * margin_m) * px_per_m            # the run must end within
-    steps = np.arange(FIT_STEP_PX, float(np.max(room_px)) + FIT_STEP_PX, FIT_STEP_PX)
-    ends = np.zeros(u.shape)
-    for side in (-1.0, 1.0):
-        su = u[..., None] + side * steps * np.cos(angle)[..., None]
-        sv = v[..., None] + side * steps * np.sin(angle)[..., None]
-        d = depth[np.clip(np.rint(sv).astype(int), 0, h - 1), np.clip(np.rint(su).astype(int), 0, w - 1)]
-        # a hole (no depth) ends the run: the D435's holes lie beside step edges, where an object ends
-        high = np.isfinite(d) & (d > 0) & (floor - d > level[..., None])
-        first_low = np.where(high.all(axis=-1), steps.size, np.argmin(high, axis=-1))
-        ends = ends + np.append(steps, np.inf)[first_low]
-    return ~known | (ends <= room_px)
-
-
 #: half-sides of the windows searched, nearest first, for a depth where the grasp pixel has none
 HOLE_WINDOWS_PX = (2, 4, 8, 16)
 

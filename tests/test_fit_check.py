@@ -1,4 +1,4 @@
-"""`[policy] fit_check` (policies.base.fits_between_fingers) on synthetic depth frames: what stands
+"""`[policy] fit_check` (policies.depth_lines.fits_between_fingers) on synthetic depth frames: what stands
 under a grasp's centre must fit between the open fingers along its closing line."""
 
 from __future__ import annotations
@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 
 from adapters.core.profiles import PROFILES
 from adapters.core.values import Observation
-from policies.base import Grasp, fits_between_fingers
+from policies.base import Grasp
+from policies.depth_lines import fits_between_fingers
 from policies.fcn.config import FcnPolicyConfig
 from policies.fcn.policy import fitting
 from tests.test_push_rule import CAM, H, PX, REGION, SPAN, W, ball, box, floor

@@ -39,7 +39,7 @@ class LearnedPolicyConfig(PolicyConfig):
     None or 0: off (no depth image: off too)."""
     fit_check: bool = False
     """Drop grasps where what stands under the centre does not fit between the open fingers, judged on
-    the depth along the closing line (policies.base.fits_between_fingers): the flat cracker box, 158 mm
+    the depth along the closing line (policies.depth_lines.fits_between_fingers): the flat cracker box, 158 mm
     under 150 mm fingers, took 48 of the D435 model's 288 grasps on fresh scenes (8 succeeded: the box
     on its side). Off unless set: config/default.toml turns it on (chosen on the selection scenes,
     docs/results.md); the paper's protocol (`graspcell reproduce`) offered every grasp."""
@@ -48,6 +48,11 @@ class LearnedPolicyConfig(PolicyConfig):
     fit_insertion_m: float = Field(default=0.05, ge=0, le=0.15)
     """With `fit_check`: how far under the top seen at the centre the fingertips go (the world's
     `insertion_m`; `truth`'s `insertion_m`)."""
+    centre_grasps: bool = False
+    """Move each grasp to the middle of the object under it, along the jaws and across them, judged on
+    the depth (policies.depth_lines.centred_on_object): the network's grasps on a long object lie off
+    its centre, where it swings out of the soft fingers (the D435 model dropped 66 of 117 grasps on the
+    four long boxes and bottles on fresh scenes, `truth` 6 of 46). Off unless set."""
     min_score: float | None = Field(default=None, ge=0, le=1)
     """Offer only grasps the model gives at least this success probability: below it the cell ends
     the trial `no_grasp` instead of spending attempts it expects to fail (an object no top-down grasp

@@ -23,7 +23,8 @@ from adapters.core.config import CellContext
 from adapters.core.values import Observation
 from adapters.core.errors import ModelFileError
 from policies.angles import N_BINS, bins_to_angles
-from policies.base import Grasp, Policy, QualityMap, above_floor, fits_between_fingers, open_fingers_inside
+from policies.base import Grasp, Policy, QualityMap, above_floor, open_fingers_inside
+from policies.depth_lines import centred_on_object, fits_between_fingers
 from policies.fcn.config import FcnPolicyConfig
 from policies.config import model_path
 from policies.fcn.checkpoint import load_model
@@ -106,11 +107,21 @@ class FcnPolicy(Policy):
 
 
 def fitting(grasps: list[Grasp], observation: Observation, cfg) -> list[Grasp]:
-    """`grasps` less, with `[policy] fit_check`, those whose object does not fit between the open fingers.
-    After the ranking, on the best `max_grasps` only: the check walks the depth along each closing line."""
-    if not cfg.fit_check or not grasps:
+    """`grasps`, with `[policy] centre_grasps` each moved to the middle of its object, and with
+    `[policy] fit_check` less those whose object does not fit between the open fingers (at the centre it
+    then has). After the ranking, on the best `max_grasps` only: both walk the depth along lines
+    through each centre (policies/depth_lines.py). Score and order stay the network's."""
+    if not (cfg.fit_check or cfg.centre_grasps) or not grasps:
         return grasps
     u, v, a = (np.array([getattr(g, f) for g in grasps]) for f in ("u", "v", "angle"))
+    if cfg.centre_grasps:
+        u, v = centred_on_object(observation, u, v, a, cfg.fit_insertion_m)
+        grasps = [Grasp(float(x), float(y), g.angle, g.score) for g, x, y in zip(grasps, u, v)]
+        if cfg.inside_bin and observation.open_span_px is not None and observation.bin_region is not None:
+            inside = open_fingers_inside(u, v, a, observation.open_span_px, observation.bin_region)
+            grasps, u, v, a = [g for g, k in zip(grasps, inside) if k], u[inside], v[inside], a[inside]
+    if not cfg.fit_check:
+        return grasps
     keep = fits_between_fingers(observation, u, v, a, cfg.fit_margin_m, cfg.fit_insertion_m)
     return [g for g, k in zip(grasps, keep) if k]
 
