@@ -28,7 +28,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from support import ROOT  # noqa: E402
+from support import ROOT, write_json  # noqa: E402
 
 from support import free_port
 from controller.config.compose import build_config  # noqa: E402
@@ -198,8 +198,7 @@ def main() -> None:
            "median_of_repeats": med, "best_of_repeats": best, "runs": runs,
            "targets": {"p99_ms": 2.0, "share_of_scripted_cycle": 0.05}}
     out = ROOT / "benchmarks" / "results" / "bus_latency.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(doc, indent=2) + "\n")
+    write_json(out, doc)
     for kind in ("burst", "paced"):
         m = med[kind]
         print(f"latency {kind:5s}: median {m['median_ms']:.3f} ms, p99 {m['p99_ms']:.3f} ms, max {m['max_ms']:.3f} ms,"

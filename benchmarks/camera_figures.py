@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from support import ROOT, sim_config
+from support import ROOT, sim_config, write_json
 
 from adapters.pybullet import camera_model as cm
 from adapters.pybullet.world import PybulletWorld
@@ -201,8 +201,7 @@ def main() -> None:
            "holes_in_bin_region": holes, "camera": camera, "capture": cost,
            "heuristic_grasp_shift": grasp_shift(args) if args.shift_seeds else None,
            "figures": [str(SCENE_PNG.relative_to(ROOT)), str(HIST_PNG.relative_to(ROOT))] if args.figures else []}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(doc, indent=2) + "\n")
+    write_json(args.out, doc)
     print(json.dumps({k: doc[k] for k in ("floor", "holes_in_bin_region", "capture", "heuristic_grasp_shift")}, indent=1))
     print(f"wrote {args.out}" + (f", {SCENE_PNG.relative_to(ROOT)}, {HIST_PNG.relative_to(ROOT)}" if args.figures else ""))
 

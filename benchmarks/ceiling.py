@@ -12,12 +12,11 @@ It prints a table, and writes JSON and a PNG bar plot.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 from tempfile import TemporaryDirectory
 
-from support import ROOT  # noqa: E402
+from support import ROOT, write_json  # noqa: E402
 
 from controller.config.compose import load_config  # noqa: E402
 from controller.jobs.eval import eval_clutter  # noqa: E402
@@ -85,8 +84,7 @@ def main() -> None:
         print(f"[{i}/{len(jobs)} {elapsed:5.0f} s, ETA {eta:4.0f} s] {name:38s} {policy:9s} "
               f"success {100 * r['success_rate']:5.1f}% [{100 * lo:.1f}, {100 * hi:.1f}]  "
               f"declutter {100 * r['declutter_rate']:5.1f}%  MPPH {r['mpph']:5.1f}  {r['outcomes']}", flush=True)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"benchmark": "ceiling", "rows": rows}, indent=1) + "\n")
+    write_json(args.out, {"benchmark": "ceiling", "rows": rows}, indent=1)
     plot_rates(args.out.with_suffix(".png"),
                [(r["variant"], r["policy"], r["success_rate"], r["success_rate_ci95"]) for r in rows],
                title="clutter removal (omni4): the truth ceiling and the heuristic per world variant",

@@ -18,7 +18,6 @@ Writes benchmarks/results/collect_speed.json.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import re
@@ -32,7 +31,7 @@ from pathlib import Path
 
 import psutil
 
-from support import ROOT  # noqa: E402
+from support import ROOT, write_json  # noqa: E402
 
 from policies.dataset import writer as ds  # noqa: E402
 
@@ -159,8 +158,7 @@ def main() -> None:
            "cpus": os.cpu_count(),
            "load_avg_at_end": [round(x, 2) for x in os.getloadavg()], "python": platform.python_version(),
            "runs": runs, "scaling_2_over_1": scaling}
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(doc, indent=2) + "\n")
+    write_json(args.out, doc)
     print(f"scaling 2 workers / 1 (steady): {scaling}; load average {doc['load_avg_at_end']}; written {args.out}")
 
 

@@ -15,13 +15,11 @@ Writes benchmarks/results/cycle_overhead.json.
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import statistics
 import time
-from pathlib import Path
 
-from support import ROOT  # noqa: E402
+from support import ROOT, write_json  # noqa: E402
 
 from adapters.core.values import ToolTarget  # noqa: E402
 from controller.cycle.cell import Cell  # noqa: E402
@@ -129,8 +127,7 @@ def main() -> None:
     doc = {"benchmark": "cycle_overhead", "cycles": args.cycles, "repeats": args.repeats, "figures": figures,
            "runner_ms_per_cycle": per_cycle_ms, "machine_share": machine_share, "adapter_share": adapter_share,
            "target_cycles_per_s": 500, "python": platform.python_version(), "machine": platform.machine()}
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(doc, indent=2) + "\n")
+    write_json(args.out, doc)
     print(f"wrote {args.out}")
 
 

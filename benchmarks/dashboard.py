@@ -30,9 +30,8 @@ import subprocess
 import sys
 import time
 import urllib.request
-from pathlib import Path
 
-from support import ROOT  # noqa: E402
+from support import ROOT, write_json  # noqa: E402
 
 from support import free_port
 from controller.bus.session import BusSession, peer_plan  # noqa: E402
@@ -267,8 +266,7 @@ def main() -> None:
                     "load_avg_1m": round(os.getloadavg()[0], 2)},
         "when": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+    write_json(args.out, result)
     print(json.dumps({"cycle_cost": cost, "cycle_cost_pybullet": sim, "page_latency": latency}, indent=2))
 
 

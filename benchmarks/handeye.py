@@ -17,7 +17,6 @@ Prints a table and writes benchmarks/results/handeye.json.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import platform
 import tempfile
@@ -30,6 +29,7 @@ from adapters.real.calibration import BoardSpec, hand_eye, load_calibration, mat
 from adapters.real.calibration_data import write_samples
 from controller.cli.main import main as graspcell
 from handeye_rig import SyntheticRig
+from support import write_json
 
 OUT = Path(__file__).resolve().parent / "results" / "handeye.json"
 CELL = str(Path(__file__).resolve().parent.parent / "config" / "cells" / "ur5_rg6_d435.toml")
@@ -115,8 +115,7 @@ def main() -> None:
         print(f"{name:10} " + " ".join(f"{s[k]['mean']:>7.3f} / {s[k]['max']:<6.3f}" for k in
                                         ("translation_mm", "rotation_deg", "table_error_mm", "residual_mm",
                                          "max_residual_mm")))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    write_json(args.out, doc)
     print(args.out)
 
 

@@ -46,7 +46,6 @@ benchmarks/results/hostile.json (hostile_quick.json with --quick; or --results) 
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import random
 import sys
@@ -54,7 +53,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from support import ROOT  # noqa: E402
+from support import ROOT, write_json  # noqa: E402
 
 from hostile_bus import probe_commands, probe_seq  # noqa: E402
 from hostile_commanders import probe_commanders  # noqa: E402
@@ -180,8 +179,7 @@ def main() -> None:
             doc["commanders"] = probe_commanders(work)
     doc["wall_s"] = round(time.monotonic() - t0, 1)
     doc["ok"] = all(doc[p]["ok"] for p in args.parts)
-    args.results.parent.mkdir(parents=True, exist_ok=True)
-    args.results.write_text(json.dumps(doc, indent=2, default=str) + "\n")
+    write_json(args.results, doc, default=str)
     print(_table(doc))
     print(f"hostile: {'ok' if doc['ok'] else 'FOUND SOMETHING'} in {doc['wall_s']} s; {args.results}")
 

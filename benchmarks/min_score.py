@@ -17,12 +17,11 @@ reported on (3, 1009, 5000, 7000) and from the collection scenes (cell seeds 2 a
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from support import ROOT  # noqa: E402
+from support import ROOT, write_json  # noqa: E402
 
 from ceiling import measure  # noqa: E402
 from controller.jobs.logs import configure  # noqa: E402
@@ -97,8 +96,7 @@ def main() -> None:
                   f"{spec[0]:15s} attempts {row['attempts']:4d}  success {100 * row['success_rate']:5.1f}% "
                   f"[{100 * lo:.1f}, {100 * hi:.1f}]  declutter {100 * row['declutter_rate']:5.1f}%  "
                   f"MPPH {row['mpph']:5.1f}", flush=True)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"benchmark": "min_score", "seeds": args.seeds, "rows": rows}, indent=1) + "\n")
+    write_json(args.out, {"benchmark": "min_score", "seeds": args.seeds, "rows": rows}, indent=1)
     plot(args.out.with_suffix(".png"), rows)
     print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
 

@@ -19,7 +19,6 @@ Writes benchmarks/results/policy_tc_<N>thread(s).json.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import platform
@@ -31,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from support import ROOT  # noqa: E402
+from support import ROOT, write_json  # noqa: E402
 
 from adapters.core.values import Observation  # noqa: E402
 from adapters.core.camera import CameraModel, Intrinsics  # noqa: E402
@@ -135,8 +134,7 @@ def main() -> int:
         "policies": results,
     }
     path = ROOT / "benchmarks" / "results" / f"policy_tc_{threads}thread{'s' if threads > 1 else ''}.json"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(out, indent=2) + "\n")
+    write_json(path, out)
     print(path)
     return 0
 

@@ -12,7 +12,6 @@ The heuristic's target is <= 10 ms per 1280x720 frame. Writes benchmarks/results
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import statistics
@@ -21,7 +20,7 @@ import sys
 import cv2
 import numpy as np
 
-from support import ROOT  # noqa: E402
+from support import ROOT, write_json  # noqa: E402
 
 from adapters.core.values import Observation  # noqa: E402
 from adapters.core.camera import CameraModel, Intrinsics  # noqa: E402
@@ -95,8 +94,7 @@ def main() -> int:
         print(f"{name:10s} t_c median {r['median_ms']:.2f} ms  p90 {r['p90_ms']:.2f} ms  min {r['min_ms']:.2f} ms"
               f"  ({r['frames']} frames, {r['mean_grasps']} grasps/frame)")
     path = ROOT / "benchmarks" / "results" / "policy_tc_heuristic.json"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(out, indent=2) + "\n")
+    write_json(path, out)
     print(path)
     return 0
 

@@ -13,14 +13,13 @@ attempts.jsonl). Writes benchmarks/results/soak.json.
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from support import ROOT  # noqa: E402
+from support import ROOT, write_json  # noqa: E402
 
 from controller.jobs import logs  # noqa: E402
 from controller.cycle.commands import CommandQueue  # noqa: E402
@@ -99,8 +98,7 @@ def main() -> None:
         "files": sizes,
         "samples": [{k: round(v, 2) if isinstance(v, float) else v for k, v in s.items()} for s in soak.samples],
     }
-    args.results.parent.mkdir(parents=True, exist_ok=True)
-    args.results.write_text(json.dumps(doc, indent=2) + "\n")
+    write_json(args.results, doc)
     print(f"soak: {totals['attempts']} attempts in {wall:.1f} s; RSS {base:.1f} MiB after {warmup} (warm-up) -> "
           f"{end:.1f} MiB at the end ({growth:+.2f}%), {after_results:.1f} MiB after results.json "
           f"({growth_results:+.2f}%); target < 5%: {'ok' if doc['ok'] else 'FAILED'}")

@@ -4,6 +4,7 @@ venv; this directory is the script's own, so `import support` finds this module)
 
 from __future__ import annotations
 
+import json
 import socket
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -22,6 +23,14 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def write_json(path: Path | str, doc: Any, *, indent: int = 2, default=None) -> Path:
+    """Write a benchmark's JSON result (UTF-8, a newline at the end), making its folder first."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc, indent=indent, default=default) + "\n", encoding="utf-8")
+    return path
 
 
 def sim_config(gripper: str = "rg6", objects: str = "ycb_l1", policy_type: str = "scripted",

@@ -29,7 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from support import ROOT  # noqa: E402
+from support import ROOT, write_json  # noqa: E402
 
 
 def write_synthetic(path: Path, attempts: int, seed: int) -> None:
@@ -151,8 +151,7 @@ def main() -> int:
         "load_avg_1min": round(os.getloadavg()[0], 2),
     }
     path = Path(args.out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(out, indent=2) + "\n")
+    write_json(path, out)
     print(json.dumps(out, indent=2))
     return 0
 
