@@ -19,9 +19,11 @@ from adapters.core.values import Observation
 from policies.base import floor_depth
 
 STEP_PX = 2.0          # spacing of the depth samples along a line
+CENTRE_STEP_PX = 3.0   # the same for centring, which walks further: the centre is then within 1.5 px
 TOLERANCE_M = 0.01     # above where the fingertips go by more than this: the fingers would land on it
 STEP_M = 0.015         # a depth step larger than this between samples 2 px apart is another object's edge
                        # (the D435's noise is 2-5 mm at 1 m; a lying bottle's curve, 1-3 mm per sample)
+BLOCK = 8            # samples walked at a time per line, before the lines that ended are dropped
 MAX_RUN_M = 0.30       # the longest object of the sets is 25 cm: a run this long is a pile, not an object
 
 
@@ -51,26 +53,37 @@ class Lines:
             return None
         return cls(observation, observation.depth, floor, u, v, insertion_m)
 
-    def run(self, u: np.ndarray, v: np.ndarray, angle: np.ndarray, limit_px: float,
-            continuous: bool) -> tuple[np.ndarray, np.ndarray]:
+    def run(self, u: np.ndarray, v: np.ndarray, angle: np.ndarray, limit_px: float, continuous: bool,
+            step_px: float = STEP_PX) -> tuple[np.ndarray, np.ndarray]:
         """Per line (centre (u, v), image direction `angle`): how far the object runs from the centre
-        towards -angle and towards +angle, in pixels (inf past `limit_px`). With `continuous`, a depth
-        step of more than STEP_M between samples also ends it."""
+        towards -angle and towards +angle, in pixels (inf past `limit_px`), sampled every `step_px`.
+        With `continuous`, a depth step of more than STEP_M between samples also ends it. The lines are
+        walked BLOCK samples at a time, and a block only for the lines whose run has not ended."""
         h, w = self.shape
-        steps = np.arange(STEP_PX, limit_px + STEP_PX, STEP_PX)
+        steps = np.arange(step_px, limit_px + step_px, step_px)
+        u, v, angle = (np.ravel(x) for x in np.broadcast_arrays(u, v, angle))
+        centre = np.where(self.known, self.floor - self.top, np.nan).ravel()
+        level = np.broadcast_to(self.level, self.known.shape).ravel()
         ends = []
         for side in (-1.0, 1.0):
-            su = u[..., None] + side * steps * np.cos(angle)[..., None]
-            sv = v[..., None] + side * steps * np.sin(angle)[..., None]
-            d = self.depth[np.clip(np.rint(sv).astype(int), 0, h - 1), np.clip(np.rint(su).astype(int), 0, w - 1)]
-            seen = np.isfinite(d) & (d > 0)
-            on = seen & (self.floor - d > self.level[..., None])
-            if continuous:
-                prev = np.concatenate([np.where(self.known, self.floor - self.top, np.nan)[..., None], d[..., :-1]],
-                                      axis=-1)
-                on &= np.abs(d - prev) <= STEP_M
-            first_off = np.where(on.all(axis=-1), steps.size, np.argmin(on, axis=-1))
-            ends.append(np.append(steps, np.inf)[first_off])
+            end = np.full(u.shape, np.inf)
+            active = np.arange(u.size)
+            prev = centre
+            for b0 in range(0, steps.size, BLOCK):
+                if active.size == 0:
+                    break
+                block = steps[b0:b0 + BLOCK]
+                c, s = side * np.cos(angle[active])[:, None], side * np.sin(angle[active])[:, None]
+                su, sv = u[active, None] + block * c, v[active, None] + block * s
+                d = self.depth[np.clip(np.rint(sv).astype(int), 0, h - 1), np.clip(np.rint(su).astype(int), 0, w - 1)]
+                on = np.isfinite(d) & (d > 0) & (self.floor - d > level[active, None])
+                if continuous:
+                    before = np.concatenate([prev[active, None] if prev is centre else prev[:, None], d[:, :-1]], axis=1)
+                    on &= np.abs(d - before) <= STEP_M
+                ended = ~on.all(axis=1)
+                end[active[ended]] = block[np.argmin(on[ended], axis=1)]
+                active, prev = active[~ended], d[~ended, -1]
+            ends.append(end.reshape(self.known.shape))
         return ends[0], ends[1]
 
 
@@ -104,7 +117,7 @@ def centred_on_object(observation: Observation, u: np.ndarray, v: np.ndarray, an
         if lines is None:
             break
         longest_px = MAX_RUN_M * lines.px_per_m
-        minus, plus = lines.run(u, v, direction, float(np.max(longest_px)), continuous=True)
+        minus, plus = lines.run(u, v, direction, float(np.max(longest_px)), continuous=True, step_px=CENTRE_STEP_PX)
         ok = lines.known & (minus + plus <= longest_px)
         shift = np.where(ok, (plus - minus) / 2, 0.0)
         u, v = u + shift * np.cos(direction), v + shift * np.sin(direction)
