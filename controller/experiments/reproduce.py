@@ -73,9 +73,10 @@ class Programme:
             # one torch thread: the physics of the same process needs the other core (OpenMP threads spin);
             # min_score off: the paper's protocol attempts the best grasp whatever its score (the shipped
             # config's even-odds bar would end a weak model's tests, and guided collection, unattempted)
-            # fit_check off too: the paper's policies offered every grasp their map scored
+            # fit_check and centre_grasps off too: the paper's policies offered every grasp their map scored,
+            # where the map put it
             out += [f"policy.model={self.model_path(model)}.safetensors", "policy.threads=1", "policy.min_score=0",
-                    "policy.fit_check=false"]
+                    "policy.fit_check=false", "policy.centre_grasps=false"]
         return out + [f"policy.{s}" for s in sets]
 
     # ------------------------------------------------------------------ the plan
