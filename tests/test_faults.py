@@ -52,6 +52,29 @@ def test_run_job_writes_its_results_then_raises_when_any_trial_ended_on_faults(t
     assert caught.value.totals["trials"] == 2                   # the totals still reach a caller that wants them
 
 
+def test_an_evaluation_whose_trials_ended_on_faults_writes_its_results_then_fails(tmp_path):
+    """A policy whose plan raised in every trial once scored 0% in `reproduce` as if it had missed:
+    eval clutter and eval single now fail, naming the last fault, with the results written."""
+    from controller.jobs.eval import eval_clutter
+
+    cfg = scripted_config(world={"script": ["error:observe", "error:observe", "success"]},
+                          cycle={"consecutive_faults_limit": 2}, task={"num_objects": 1, "attempts": 10, "trials": 2},
+                          log={"level": "error"})
+    with pytest.raises(RunFailure) as caught:
+        eval_clutter(cfg, out=tmp_path / "clutter", seeds=[0, 1], print_table=lambda _t: None)
+    message = str(caught.value)
+    assert "\n" not in message and "of 4 trials ended on faults" in message and "seed" in message
+    assert "ScriptedWorld.capture" in message
+    doc = json.loads((tmp_path / "clutter" / "results.json").read_text())
+    assert "faults" in [t["reason"] for t in doc["trials"]]
+    r = graspcell("eval", "single", *SCRIPTED, "--set", 'world.script=["error:observe"]',
+                  "--set", "cycle.consecutive_faults_limit=1", "--attempts-per-object", "1",
+                  "--out", str(tmp_path / "single"), "--log-level", "error")
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    assert "ended on faults" in r.stderr.strip().splitlines()[-1]
+    assert (tmp_path / "single" / "results.json").exists()
+
+
 def test_a_run_that_recovered_from_its_faults_exits_0(tmp_path):
     r = graspcell("run", *SCRIPTED, "--set", 'world.script=["error:close", "success"]',
                   "--set", "task.num_objects=1", "--trials", "1", "--out", str(tmp_path / "ok"),

@@ -13,7 +13,8 @@ protocol) unless the config gives `cycle.consecutive_failures_limit` (its file o
 
 Each seed is one repetition of the whole benchmark with `[cell] seed` set to it (clutter trial k
 uses the scene seed `seed + k - 1`). `results.json` is rewritten after every run, so an interrupted
-evaluation keeps what it finished.
+evaluation keeps what it finished. An evaluation in which faults in a row ended any trial fails once
+its results are written (RunFailure, one line naming the last fault), as `graspcell run` does.
 """
 
 from __future__ import annotations
@@ -59,10 +60,11 @@ def eval_single(cfg: Config, *, out: str | Path, seeds: list[int] | None = None,
     runs: list[dict[str, Any]] = []
     records: list[dict[str, Any]] = []
     doc: dict[str, Any] = {}
+    faults = FaultTally()
     for seed in seeds:
         for name in names:
             run_cfg = base.derive({"task": {"objects": name}, "cell": {"seed": seed}})
-            board = run_cell(run_cfg, listeners)
+            board = run_cell(run_cfg, listeners, faults, f"{name} at seed {seed}")
             tagged = [{**r, "object": name, "level": level_of(name), "seed": seed} for r in board.records]
             reasons = Counter(s.get("reason") for s in board.summaries)
             runs.append({"object": name, "level": level_of(name), "seed": seed,
@@ -77,6 +79,7 @@ def eval_single(cfg: Config, *, out: str | Path, seeds: list[int] | None = None,
                [(name, b["level"], b["success_rate"], b["success_rate_ci95"]) for name, b in doc["per_object"].items()],
                title=f"eval single: {cfg.policy.type} policy, {cfg.gripper.type} gripper")
     print_table(table)
+    faults.check(len(seeds) * len(names) * n)
     return doc
 
 
@@ -107,8 +110,9 @@ def eval_clutter(cfg: Config, *, out: str | Path, seeds: list[int] | None = None
     trials: list[dict[str, Any]] = []
     records: list[dict[str, Any]] = []
     doc: dict[str, Any] = {}
+    faults = FaultTally()
     for seed in seeds:
-        board = run_cell(base.derive({"cell": {"seed": seed}}), listeners)
+        board = run_cell(base.derive({"cell": {"seed": seed}}), listeners, faults, f"seed {seed}")
         records += [{**r, "seed": seed} for r in board.records]
         trials += [{**s, "seed": seed} for s in board.trials]
         doc = _clutter_document(base, protocol, trials, records)
@@ -121,6 +125,7 @@ def eval_clutter(cfg: Config, *, out: str | Path, seeds: list[int] | None = None
                   for tr in trials],
                title=f"eval clutter: {cfg.policy.type} policy, {cfg.gripper.type} gripper", ylabel="rate")
     print_table(table)
+    faults.check(len(trials))
     return doc
 
 
@@ -147,10 +152,38 @@ def _clutter_document(base: Config, protocol: dict[str, Any], trials: list[dict[
 # ---------------------------------------------------------------- running and config
 
 
-def run_cell(cfg: Config, listeners: list[CycleListener] | None = None) -> Scoreboard:
-    """One run of the ordinary cycle on a fresh cell, off the bus; its scoreboard (records, summaries, trials)."""
+class FaultTally:
+    """The trials of an evaluation's runs that faults in a row ended, and the last such fault: an
+    evaluation with any is no measurement of the policy (a plan that raised in every trial once scored
+    a model 0% as if it had missed), so it fails once its results are written (`check`)."""
+
+    def __init__(self) -> None:
+        self.trials = 0
+        self.last: tuple[str, str] | None = None
+        self.limit = 0
+
+    def add(self, session: CellSession, where: str) -> None:
+        runner = session.runner
+        if runner is not None and runner.trials_ended_on_faults:
+            self.trials += runner.trials_ended_on_faults
+            trial, reason = runner.last_fault_ending
+            self.last, self.limit = (f"{where}, trial {trial}", reason), runner.cfg.cycle.consecutive_faults_limit
+
+    def check(self, of: int) -> None:
+        if self.trials:
+            from controller.jobs.run import ended_on_faults
+
+            raise ended_on_faults(self.trials, of, *self.last, self.limit)
+
+
+def run_cell(cfg: Config, listeners: list[CycleListener] | None = None, faults: FaultTally | None = None,
+             where: str = "") -> Scoreboard:
+    """One run of the ordinary cycle on a fresh cell, off the bus; its scoreboard (records, summaries,
+    trials). Trials that faults ended are counted in `faults`, under `where`."""
     with CellSession(cfg, listeners=listeners, signals=False, bus=False) as session:
         session.run()
+    if faults is not None:
+        faults.add(session, where)
     return session.scoreboard
 
 

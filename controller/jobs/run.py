@@ -81,13 +81,15 @@ def _ended_on_faults(runner: Runner, totals: dict[str, Any]) -> RunFailure:
     """The run failed if any of its trials was ended by faults in a row: one line naming the last fault
     (its results are written by then); `totals` rides along for callers that want them."""
     trial, reason = runner.last_fault_ending
-    reason = " ".join(reason.split())
-    n, of = runner.trials_ended_on_faults, totals["trials"]
-    limit = runner.cfg.cycle.consecutive_faults_limit
-    if of == 1:
-        text = f"trial {trial} ended on faults ({limit} in a row); the last: {reason}"
-    else:
-        text = f"{n} of {of} trials ended on faults ({limit} in a row); the last, in trial {trial}: {reason}"
-    failure = RunFailure(text)
+    failure = ended_on_faults(runner.trials_ended_on_faults, totals["trials"], f"trial {trial}", reason,
+                              runner.cfg.cycle.consecutive_faults_limit)
     failure.totals = totals
     return failure
+
+
+def ended_on_faults(n: int, of: int, where: str, reason: str, limit: int) -> RunFailure:
+    """One line for `n` of `of` trials ended by `limit` faults in a row, the last of them in `where`."""
+    reason = " ".join(reason.split())
+    if of == 1:
+        return RunFailure(f"{where} ended on faults ({limit} in a row); the last: {reason}")
+    return RunFailure(f"{n} of {of} trials ended on faults ({limit} in a row); the last, in {where}: {reason}")
