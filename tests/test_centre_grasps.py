@@ -83,3 +83,12 @@ def test_the_policy_centres_keeps_scores_and_order_and_then_checks_the_fit():
     assert [g.score for g in out] == [0.9, 0.7]
     assert all(abs(g.u - 250) <= 2 and abs(g.v - 180) <= 0.004 * PX for g in out)
     assert fitting(grasps, observe(depth), FcnPolicyConfig()) == grasps   # both off: untouched
+
+
+
+def test_a_centred_grasp_whose_open_fingers_would_land_outside_the_bin_is_dropped():
+    edge = floor()
+    box(edge, REGION[0] + 0.10 * PX, 180, 0.04, 0.04, 0.04)       # 6 cm from the bin's left edge
+    near = Grasp(REGION[0] + 0.13 * PX, 180, 0.0, 0.9)            # on it, 3 cm off: the open fingers fit here, not at its centre
+    assert fitting([near], observe(edge), FcnPolicyConfig(centre_grasps=True, inside_bin=False))
+    assert fitting([near], observe(edge), FcnPolicyConfig(centre_grasps=True)) == []
