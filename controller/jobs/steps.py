@@ -9,6 +9,11 @@ with its result, rewritten atomically after each one; `--resume` skips what is r
 
 A step's `run()` may read the results of the steps before it (`log.done`): a later step's work can
 depend on an earlier one's outcome (the model a round promoted), while the list of steps is fixed.
+
+A run takes hours and imports parts of graspcell only when a step first needs them, so an edit to
+the checkout it runs from would reach its later steps half-applied (a new module against an old
+one already loaded). Before each step the run checks that graspcell's sources are as they were when
+it started, and stops with one line where they are not; `--resume` then goes on with the new code.
 """
 
 from __future__ import annotations
@@ -20,12 +25,32 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from adapters.core.errors import BadInput
+from adapters.core.errors import BadInput, RunFailure
 from controller.listeners.results import code_version
 
 
 MAX_STEPS_BYTES = 64 << 20
 """steps.json is read whole: a bound, so that a device file or a runaway one cannot fill memory."""
+
+SOURCE_PACKAGES = ("adapters", "controller", "policies")
+"""graspcell's top-level packages, beside one another (setup.py)."""
+
+
+def source_stamp(root: Path | None = None) -> dict[str, tuple[int, int]]:
+    """Every source file of graspcell's packages, by path under `root`, with its size and mtime.
+
+    stat only (a few hundred files, milliseconds): enough to see an edit, a new file or a removed one."""
+    root = root or Path(__file__).resolve().parents[2]
+    stamp = {}
+    for package in SOURCE_PACKAGES:
+        for path in sorted((root / package).rglob("*.py")):
+            st = path.stat()
+            stamp[path.relative_to(root).as_posix()] = (st.st_size, st.st_mtime_ns)
+    return stamp
+
+
+def changed_sources(before: dict[str, tuple[int, int]], now: dict[str, tuple[int, int]]) -> list[str]:
+    return sorted(name for name in before.keys() | now.keys() if before.get(name) != now.get(name))
 
 
 @dataclass(frozen=True)
@@ -38,8 +63,10 @@ class Step:
 
 class StepLog:
     def __init__(self, path: Path, *, verb: str, schema: str, identity: dict[str, Any],
-                 echo: Callable[[str], None] = print):
+                 echo: Callable[[str], None] = print,
+                 sources: Callable[[], dict[str, tuple[int, int]]] = source_stamp):
         self.path, self.verb, self.schema, self.identity, self.echo = path, verb, schema, identity, echo
+        self.sources = sources
         self.done: dict[str, Any] = {}
 
     def load(self, resume: bool) -> None:
@@ -83,9 +110,11 @@ class StepLog:
         estimated_done = sum(cost_s[st.kind] * st.work for st in steps if st.name in self.done)
         start = time.monotonic()
         estimated_now = 0.0
+        sources = self.sources()
         for i, st in enumerate(steps, 1):
             if st.name in self.done:
                 continue
+            self.check_sources(sources, st.name)
             self.echo(f"[{i}/{len(steps)}] {st.name} ...")
             t0 = time.monotonic()
             result = st.run()
@@ -99,6 +128,14 @@ class StepLog:
             self.echo(f"[{i}/{len(steps)}] {st.name}: done in {seconds:.0f} s; elapsed {clock(elapsed)}, "
                       f"ETA {clock(eta)}")
         return self.done
+
+    def check_sources(self, at_start: dict[str, tuple[int, int]], step: str) -> None:
+        changed = changed_sources(at_start, self.sources())
+        if changed:
+            more = f" and {len(changed) - 3} more" if len(changed) > 3 else ""
+            raise RunFailure(f"{self.verb}: graspcell's code changed under this run ({', '.join(changed[:3])}{more}) "
+                             f"before step {step}; the steps done are kept in {self.path}: run it again with "
+                             "--resume to go on with the new code")
 
 
 def clock(seconds: float) -> str:
