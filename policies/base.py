@@ -104,13 +104,26 @@ def fingers_in_bin(grasp: Grasp, observation: Observation) -> bool:
     return bool(open_fingers_inside(grasp.u, grasp.v, grasp.angle, span, region))
 
 
+FLOOR_BAND_M = 0.02
+"""How far nearer than the far end of the bin's depths a pixel may read and still count as floor
+when the floor is estimated: wider than the D435's noise on the floor at 1 m (2.4 mm RMS, so +-7 mm
+at three sigmas; docs/calibration.md, "The camera"), narrower than the objects stand."""
+
+
 def floor_depth(depth: np.ndarray) -> float | None:
-    """The bin floor's depth in a bin-region depth image: the farthest thing in the bin (the 95th
-    percentile of every 4th pixel's valid depth, so a few far outliers do not decide it); None when
-    no pixel has a depth."""
+    """The bin floor's depth in a bin-region depth image, None when no pixel has a depth.
+
+    The floor is the farthest thing in the bin, but not its farthest reading: the 95th percentile
+    of the depths (every 4th pixel's) lies past the floor by the sensor's noise (1.6 sigma: 4 mm for
+    the simulated D435 at 1 m), which put one bare floor pixel in a hundred above a 1 cm gate. The
+    floor is the median of the readings within FLOOR_BAND_M of that far end; with a noiseless
+    camera it is the same depth."""
     sample = depth[::4, ::4]
     seen = sample[np.isfinite(sample) & (sample > 0)]
-    return float(np.percentile(seen, 95)) if seen.size else None
+    if not seen.size:
+        return None
+    far = np.percentile(seen, 95)
+    return float(np.median(seen[seen >= far - FLOOR_BAND_M]))
 
 
 def above_floor(observation: Observation, u: np.ndarray, v: np.ndarray, min_height_m: float) -> np.ndarray:

@@ -155,6 +155,28 @@ def test_above_floor_tells_an_object_from_bare_floor_and_judges_nothing_without_
     assert above_floor(_floor_scene(depth=False), u, v, 0.01).tolist() == [True, True, True]
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_floor_of_a_noisy_depth_image_is_its_floor_not_its_far_noise(seed):
+    """The D435's 2.4 mm at 1 m: the 95th percentile of the depths lies ~4 mm past the floor, which
+    used to put one bare floor pixel in a hundred above the 1 cm gate (docs/results.md)."""
+    from policies.base import floor_depth
+
+    rng = np.random.default_rng(seed)   # seeds recorded: 0, 1, 2
+    d = (1.0 + rng.normal(0.0, 0.0024, (400, 400))).astype(np.float32)
+    d[50:200, 50:250] -= 0.06    # objects on a third of the bin, 6 and 2 cm tall
+    d[250:330, 100:300] -= 0.02
+    d[rng.random(d.shape) < 0.02] = 0.0   # holes
+    floor = floor_depth(d)
+    assert abs(floor - 1.0) < 0.0005
+    bare = np.ones(d.shape, bool)
+    bare[50:200, 50:250] = bare[250:330, 100:300] = False
+    standing = (d > 0) & (d < floor - 0.01)
+    assert standing[bare].mean() < 1e-4
+    low = d[250:330, 100:300]
+    assert standing[250:330, 100:300][low > 0].mean() > 0.99
+    assert floor_depth(np.where(d > 0, np.round(d, 3), 0)) == pytest.approx(1.0, abs=0.001)   # 1 mm units
+
+
 def test_ranked_drops_grasps_centred_on_bare_floor_only_when_asked():
     from policies.fcn.policy import ranked
 
