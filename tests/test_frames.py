@@ -61,6 +61,24 @@ def test_the_mailbox_keeps_only_the_newest_job_and_counts_what_it_dropped():
     assert got == [None]
 
 
+def test_the_mailbox_hands_on_the_job_still_waiting_when_it_closes():
+    """A short run on a busy machine ends before the encoder took a frame: its last picture still goes."""
+    slot = LatestSlot()
+    slot.offer(lambda: "last")
+    slot.close()
+    assert slot.take()() == "last"
+    assert slot.take() is None
+
+
+def test_the_mailbox_replaces_a_job_only_with_one_of_its_kind():
+    slot = LatestSlot()
+    slot.offer(lambda: "frame 1", "frame")
+    slot.offer(lambda: "verify", "verify")
+    slot.offer(lambda: "frame 2", "frame")
+    assert slot.dropped == 1
+    assert [slot.take()(), slot.take()()] == ["verify", "frame 2"]   # in the order offered
+
+
 def test_scripted_quality_map_peaks_at_each_candidate_in_its_angle_bin():
     from policies.angles import angle_to_bin
     from policies.base import Grasp

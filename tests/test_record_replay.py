@@ -24,7 +24,9 @@ SCRIPTED_ON_THE_BUS = ["--config", "config/scripted.toml", "--set", "bus.enabled
 
 def record(tmp_path, port: int) -> tuple:
     path = tmp_path / "run.mcap"
-    rc = main(["run", *SCRIPTED_ON_THE_BUS, "--set", f'bus.listen=["{endpoint(port)}"]', "--trials", "1",
+    # pictures go best effort (DROP congestion): on a busy machine a few are lost by design, so the
+    # run is long enough that every kind of picture still reaches the file
+    rc = main(["run", *SCRIPTED_ON_THE_BUS, "--set", f'bus.listen=["{endpoint(port)}"]', "--trials", "3",
                "--out", str(tmp_path / "out"), "--record", str(path), "--log-level", "warning"])
     assert rc == 0
     return path, [json.loads(line) for line in (tmp_path / "out" / "attempts.jsonl").read_text().splitlines()]
@@ -72,6 +74,9 @@ def test_replay_puts_the_recorded_messages_back_on_the_bus(tmp_path):
         player.join(30)
     assert not player.is_alive()
     assert played["cells"] == ["cell0"]
+    # the player has put everything; the last samples may still be on their way to this client
+    got.wait_for(lambda c: len(c.messages("/status/attempt")) >= len(attempts)
+                 and any(m["done"] for m in c.messages("/status/summary")[-1:]), timeout_s=10)
     replayed = got.messages("/status/attempt")
     assert [(m["attempt"], m["outcome"]) for m in replayed] == [(a["attempt"], a["outcome"]) for a in attempts]
     assert got.messages("/status/summary")[-1]["done"] is True

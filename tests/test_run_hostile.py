@@ -174,7 +174,7 @@ def test_eval_clutter_with_a_trial_ended_on_faults_exits_1_with_its_results(tmp_
     out = tmp_path / "ev"
     r = graspcell("eval", "clutter", *SCRIPTED, "--set", 'world.script=["error:close"]', "--trials", "1",
                   "--attempts", "5", "--out", str(out), "--log-level", "error")
-    assert r.returncode == 1 and "1 of 1 trials ended on faults" in last_line(r.stderr)
+    assert r.returncode == 1 and "seed 0, trial 1 ended on faults" in last_line(r.stderr)
     assert json.loads((out / "results.json").read_text())["trials"][0]["reason"] == "faults"
 
 

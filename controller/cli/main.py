@@ -234,15 +234,8 @@ def _eval(args: argparse.Namespace) -> int:
     job = eval_single if args.kind == "single" else eval_clutter
     progress = eval_progress(cfg, args.kind, args.seeds, enabled=not args.no_progress)
     with progress as listener:
-        doc = job(cfg, out=args.out, seeds=args.seeds, listeners=[listener], print_table=progress.bar.then_print)
-    faulted = [tr for tr in doc.get("trials", []) if tr.get("reason") == "faults"] if args.kind == "clutter" else []
-    if faulted:   # as `run` does: the results are written, the exit says the cell failed (exit 1)
-        from adapters.core.errors import RunFailure
-
-        first = faulted[0]
-        raise RunFailure(f"{len(faulted)} of {len(doc['trials'])} trials ended on faults "
-                         f"({cfg.cycle.consecutive_faults_limit} in a row), the first seed {first.get('seed')} "
-                         f"trial {first.get('trial')}; results in {Path(args.out) / 'results.json'}")
+        # a trial that faults in a row ended fails the job itself once the results are written (exit 1)
+        job(cfg, out=args.out, seeds=args.seeds, listeners=[listener], print_table=progress.bar.then_print)
     return 0
 
 

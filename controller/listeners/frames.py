@@ -5,9 +5,9 @@ grasp-quality map as an overlay, the depth image (colour-mapped), the verify vie
     runner = Runner(cell, listeners=[..., frames])
 
 It must never slow the cycle, so the runner thread does almost nothing here: at most `frame_rate_hz`
-times a second it hands the frame (a reference, no copy) to one encoder thread through a one-place mailbox;
-an offer that finds the encoder still busy with an older one replaces it (the older is dropped, and
-counted). Encoding (scaling, JPEG, the overlay PNG) and the puts happen on the encoder thread, where
+times a second it hands the frame (a reference, no copy) to one encoder thread through a mailbox of
+one place per kind of picture; an offer that finds the encoder still busy with an older one of its
+kind replaces it (the older is dropped, and counted). Encoding (scaling, JPEG, the overlay PNG) and the puts happen on the encoder thread, where
 OpenCV releases the GIL. Publishers use DROP congestion: a slow subscriber loses pictures, never
 blocks the cell. Each picture's description (the `graspcell.frame/1`, `quality/1`, `verify/1` objects
 of docs/bus.md#frames-and-maps) rides in the same sample as its zenoh attachment.
@@ -35,28 +35,34 @@ Job = Callable[[], None]
 
 
 class LatestSlot:
-    """A mailbox of one: `offer` never waits and replaces what was not taken yet; `take` waits."""
+    """A mailbox of one job per kind of picture: `offer` never waits and replaces the job of its kind
+    that was not taken yet (so a busy encoder loses older pictures, never a whole kind: a run's frames
+    cannot all be replaced by its verify views); `take` waits, and hands the kinds on in the order
+    they were offered."""
 
     def __init__(self) -> None:
         self._cond = threading.Condition()
-        self._job: Job | None = None
+        self._jobs: dict[str, Job] = {}
         self._closed = False
         self.dropped = 0
 
-    def offer(self, job: Job) -> None:
+    def offer(self, job: Job, kind: str = "picture") -> None:
         with self._cond:
-            if self._job is not None:
+            if self._jobs.pop(kind, None) is not None:
                 self.dropped += 1
-            self._job = job
+            self._jobs[kind] = job
             self._cond.notify()
 
     def take(self) -> Job | None:
-        """The next job; None once closed."""
+        """The next job; once closed, those still waiting (the run's last pictures: its end, the
+        empty bin), then None."""
         with self._cond:
-            while self._job is None and not self._closed:
+            while not self._jobs and not self._closed:
                 self._cond.wait()
-            job, self._job = self._job, None
-            return None if self._closed else job
+            if not self._jobs:
+                return None
+            kind = next(iter(self._jobs))
+            return self._jobs.pop(kind)
 
     def close(self) -> None:
         with self._cond:
@@ -128,7 +134,7 @@ class FramePublisher(CycleListener):
         before, after = attempt.views
         meta = {"trial": view.trial, "attempt": attempt.number,
                 "event": "verified_ok" if attempt.success else "verified_empty", "success": attempt.success}
-        self._offer(lambda: self._put_verify(before, after, meta))
+        self._offer(lambda: self._put_verify(before, after, meta), "verify")
 
     def _offer_frame(self, view: CycleView, event: str, chosen: ChosenGrasp | None, quality,
                      push: ChosenPush | None = None) -> None:
@@ -144,7 +150,7 @@ class FramePublisher(CycleListener):
                 "bin_region": list(obs.bin_region) if obs.bin_region else None,
                 "grasp": _grasp(chosen, obs.open_span_px), "push": _push(push, obs),
                 "push_number": view.push if push is not None else None}
-        self._offer(lambda: self._put_frame(rgb, meta, quality, depth))
+        self._offer(lambda: self._put_frame(rgb, meta, quality, depth), "frame")
 
     def _due(self, kind: str) -> bool:
         now = time.monotonic()
@@ -154,9 +160,9 @@ class FramePublisher(CycleListener):
         self._next_t[kind] = now + self._min_gap_s
         return True
 
-    def _offer(self, job: Job) -> None:
+    def _offer(self, job: Job, kind: str) -> None:
         self.offered += 1
-        self._slot.offer(job)
+        self._slot.offer(job, kind)
 
     # ------------------------------------------------------------ the encoder thread
     def _encode_loop(self) -> None:
