@@ -85,6 +85,18 @@ def test_a_killed_run_resumes_without_doing_a_finished_step_twice(tmp_path, monk
     assert all(steps[name]["seconds"] == seconds for name, seconds in first.items())   # kept, not redone
 
 
+def test_a_finished_run_resumed_with_more_rounds_runs_only_the_new_rounds(tmp_path):
+    out = tmp_path / "run"
+    learn(cell(), LearnPlan(**PLAN), out, progress=False, echo=lambda _l: None)
+    first = {name: s["seconds"] for name, s in _steps(out).items()}
+    report = learn(cell(), LearnPlan(**{**PLAN, "rounds": 2}), out, resume=True, progress=False, echo=lambda _l: None)
+    steps = _steps(out)
+    assert list(steps)[len(first):] == ["collect-r2", "train-r2", "eval-r2", "promote-r2"]
+    assert all(steps[name]["seconds"] == seconds for name, seconds in first.items())
+    assert steps["train-r2"]["result"]["data"] == [str(out / "data" / f"round-{k}") for k in (0, 1, 2)]
+    assert "| 2 |" in report.read_text()
+
+
 class BadInputExit(Exception):
     pass
 

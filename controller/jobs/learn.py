@@ -111,9 +111,11 @@ class LearnPlan:
                 raise BadInput(f"--data {spec}: no dataset there (no info.json); collect one with graspcell collect")
 
     def identity(self) -> dict[str, Any]:
-        """What a resumed run must share (threads and workers may change between sessions)."""
+        """What a resumed run must share. Threads and workers may change between sessions, and so may
+        --rounds: a round's steps do not depend on how many follow it, so a run whose curve still
+        rises is resumed with more rounds (its finished rounds kept), and one cut short with fewer."""
         out = asdict(self)
-        for key in ("threads", "workers"):
+        for key in ("threads", "workers", "rounds"):
             out.pop(key)
         return {"plan": json.loads(json.dumps(out))}
 
