@@ -130,7 +130,7 @@ def test_the_installed_cli_validates_and_shows_the_default(installed):
     source = line.removesuffix(": ok")
     assert line.endswith(": ok") and Path(source).resolve().is_relative_to(venv), line
     shown = tomllib.loads(_run([graspcell, "config", "show"], cwd=work).stdout)   # TOML, docstrings as comments
-    assert shown["policy"]["type"] == "fcn" and shown["policy"]["model"] == "models/omni4-d435-b.safetensors"
+    assert shown["policy"]["type"] == "fcn" and shown["policy"]["model"] == "models/omni4-d435-learn.safetensors"
 
 
 def test_the_installed_cli_runs_a_scripted_trial(installed):
