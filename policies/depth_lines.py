@@ -112,10 +112,12 @@ def centred_on_object(observation: Observation, u: np.ndarray, v: np.ndarray, an
     where it is along that line. The frame without depth: every grasp as it is."""
     u, v, angle = np.broadcast_arrays(np.asarray(u, float), np.asarray(v, float), np.asarray(angle, float))
     u, v = u.copy(), v.copy()
+    first = Lines.of(observation, u, v, insertion_m)
+    if first is None:
+        return u, v
     for direction in (angle + np.pi / 2, angle):
-        lines = Lines.of(observation, u, v, insertion_m)
-        if lines is None:
-            break
+        # the same frame and floor for both passes; only the centres moved
+        lines = Lines(observation, first.depth, first.floor, u, v, insertion_m)
         longest_px = MAX_RUN_M * lines.px_per_m
         minus, plus = lines.run(u, v, direction, float(np.max(longest_px)), continuous=True, step_px=CENTRE_STEP_PX)
         ok = lines.known & (minus + plus <= longest_px)

@@ -7,8 +7,8 @@ grasp-quality map as an overlay, the depth image (colour-mapped), the verify vie
 It must never slow the cycle, so the runner thread does almost nothing here: at most `frame_rate_hz`
 times a second it hands the frame (a reference, no copy) to one encoder thread through a mailbox of
 one place per kind of picture; an offer that finds the encoder still busy with an older one of its
-kind replaces it (the older is dropped, and counted). Encoding (scaling, JPEG, the overlay PNG) and the puts happen on the encoder thread, where
-OpenCV releases the GIL. Publishers use DROP congestion: a slow subscriber loses pictures, never
+kind replaces it (the older is dropped, and counted). Encoding (scaling, JPEG, the overlay PNG)
+and the puts happen on the encoder thread, where OpenCV releases the GIL. Publishers use DROP congestion: a slow subscriber loses pictures, never
 blocks the cell. Each picture's description (the `graspcell.frame/1`, `quality/1`, `verify/1` objects
 of docs/bus.md#frames-and-maps) rides in the same sample as its zenoh attachment.
 """
