@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from adapters.core.profiles import PROFILES
 from adapters.core.values import Observation
 from policies.base import Grasp
-from policies.depth_lines import MAX_RUN_M, centred_on_object
+from policies.depth_lines import CENTRE_STEP_PX, MAX_RUN_M, centred_on_object
 from policies.fcn.config import FcnPolicyConfig
 from policies.fcn.policy import fitting
 from tests.test_push_rule import CAM, H, PX, REGION, SPAN, W, ball, box, floor
@@ -30,19 +30,27 @@ def centred(depth, u, v, angle) -> tuple[float, float]:
     return float(cu[0]), float(cv[0])
 
 
+#: how far from the middle a centred grasp may end along each line: half the sampling step (a run's
+#: end is found at the first sample past it, so each end reads up to one step long and their mean
+#: half a step) plus half a pixel (each sample reads the pixel its point rounds to)
+CENTRING_RESOLUTION_PX = CENTRE_STEP_PX / 2 + 0.5
+
+
 @settings(max_examples=50, deadline=None)
 @given(along_mm=st.integers(-70, 70), across_mm=st.integers(-30, 30), angle=st.floats(0, math.pi, exclude_max=True))
 def test_a_grasp_anywhere_on_a_lying_sugar_box_moves_to_its_centre(along_mm, across_mm, angle):
     """The sugar box lying (89 x 175 mm), long side along `angle + 90 deg`, grasped across its narrow
-    side `along_mm` from the centre along it and `across_mm` across: the grasp ends within the
-    sampling step and a pixel's rounding (4 mm) of the centre."""
+    side `along_mm` from the centre along it and `across_mm` across: the grasp ends at the centre
+    within the rule's resolution along the jaws and across them (2 px each: 4.3 mm). A bound on the
+    distance alone (4 mm) was tighter than the 3 px steps allow: 0.9% of uniform draws passed it."""
     depth = floor()
     box(depth, 320, 180, 0.0445, 0.0875, 0.038, angle=angle)
     jaw = np.array([-math.sin(angle), math.cos(angle)])
     close = np.array([math.cos(angle), math.sin(angle)])
     start = np.array([320.0, 180.0]) + (along_mm * jaw + across_mm * close) * PX / 1000
     u, v = centred(depth, *start, angle)
-    assert math.hypot(u - 320, v - 180) <= 0.004 * PX, (u, v)
+    off = np.array([u - 320, v - 180])
+    assert abs(off @ jaw) <= CENTRING_RESOLUTION_PX and abs(off @ close) <= CENTRING_RESOLUTION_PX, (u, v)
 
 
 def test_a_ball_grasped_off_centre_is_taken_at_its_centre():
