@@ -58,15 +58,6 @@ class PolicyConfig(AdapterConfig):
     """How far below an object's top the fingertips go in a grasp (`truth`'s `insertion_m`, the world's
     default): something higher in a finger's landing zone blocks that grasp."""
 
-    corner_grasps: bool = False
-    """Where no grasp reaches the policy's bar, grasp across a corner what is wider than the open
-    fingers whichever way they close (policies/corner_grasp.py: the flat cracker box), before any
-    push. Off unless set: the paper's cell had none; config/default.toml turns it on."""
-    corner_chord_m: float = Field(default=0.11, gt=0.02, le=0.3)
-    """How long a chord a corner grasp closes across (its centre lies half that in from the corner).
-    Chosen on single flat cracker boxes in the open, at a wall and in a bin corner
-    (benchmarks/corner_grasp.py); at most the stroke less the fingers' margin a side."""
-
     seed: int | None = Field(default=None, ge=0)
     """Seed of the policy's own randomness; default: the cell's seed."""
 
