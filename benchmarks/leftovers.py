@@ -6,7 +6,8 @@ the open span, how much of it is seen).
     .venv/bin/python benchmarks/leftovers.py --policy truth --seeds 9000 --trials 20
     .venv/bin/python benchmarks/leftovers.py --policy fcn --set policy.threads=1 --seeds 9000 --trials 20
 
-Prints a line per object left and a tally by cause; writes benchmarks/results/leftovers_<policy>_<first seed>.json.
+Prints a line per object left and a tally by cause; writes benchmarks/results/leftovers_<policy>_<first seed>.json
+(or --out).
 Causes, first that applies: `too_wide` (its narrowest visible side plus the truth policy's margin is
 wider than the stroke: no top-down grasp fits), `corner` / `wall` (its centre within half the open
 span of two walls / one), `covered` (under half of it seen), `other`.
@@ -17,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
 from collections import Counter
 
 from support import RESULTS  # noqa: E402
@@ -47,6 +49,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[9000])
     ap.add_argument("--trials", type=int, default=20)
     ap.add_argument("--set", dest="overrides", action="append", default=[])
+    ap.add_argument("--out", help="the JSON to write (default: benchmarks/results/leftovers_<policy>_<first seed>.json)")
     args = ap.parse_args()
     configure("console", "error")
     rows, causes, ends = [], Counter(), Counter()
@@ -78,12 +81,12 @@ def main() -> None:
             done += 1
             rate = done / (time.perf_counter() - start)
             print(f"[{done}/{n}, {rate * 60:.1f} trials/min, ETA {(n - done) / rate:.0f} s]", flush=True)
-    out = RESULTS / f"leftovers_{args.policy}_{args.seeds[0]}.json"
+    out = Path(args.out) if args.out else RESULTS / f"leftovers_{args.policy}_{args.seeds[0]}.json"
     doc = {"benchmark": "leftovers", "policy": args.policy, "seeds": args.seeds, "trials": args.trials,
            "overrides": args.overrides, "trial_ends": dict(ends), "causes": dict(causes), "objects": rows}
     out.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
     print("ends:", dict(ends), "left by cause:", dict(causes))
-    print(f"wrote {out.relative_to(RESULTS.parent.parent)}")
+    print(f"wrote {out}")
 
 
 if __name__ == "__main__":
