@@ -100,6 +100,30 @@ def test_a_soft_finger_landing_on_an_object_buckles_where_a_rigid_one_stops_the_
             assert max(gripper.axial_compression()) > 0.02
 
 
+def test_fingers_landing_across_a_box_wider_than_the_stroke_do_not_close_through_it(cells):
+    """The cracker box lying flat (158 mm) under omni4's 150 mm stroke, closed across at its centre: a
+    finger that came down against its side once jumped the air close from inside it (a ray that
+    starts in a body does not see it) and ended 43 mm deep in the box, which the lift then carried.
+    Now the jaw closes stepped from there: nothing is held and no finger is inside the box."""
+    import math
+
+    import pybullet as p
+
+    cfg, world, gripper = cells("omni4", exact=True)
+    spec = next(s for s in world.specs if s.name == "cracker_box")
+    body = world.scene.factory.create(spec, (0.0, 0.0, 0.032), p.getQuaternionFromEuler([math.pi / 2, 0.0, 0.0]))
+    world.scene.objects[body] = spec
+    world.scene.settle(1.0)
+    top = p.getAABB(body, physicsClientId=world.client)[1][2]
+    motion = world.approach(ToolTarget(0.0, 0.0, top, 0.0))    # closing along x: across the 158 mm side
+    gripper.grip(gripper.profile.default_force_n)
+    inside = [pt[8] for pt in p.getContactPoints(bodyA=gripper.body, bodyB=body, physicsClientId=world.client)]
+    world.lift()
+    assert not motion.collided
+    assert min(inside, default=0.0) > -0.01, min(inside)
+    assert world.truth()["held"] == []
+
+
 def test_rigid_fingers_do_not_bend(cells):
     cfg, world, gripper = cells("rg6")
     _, _, bend, _, _ = _grasp(cfg, world, gripper, "softball")

@@ -78,6 +78,7 @@ class PybulletGripper(Gripper):
         self.client, self.body = client, body
         names = _joint_names(client, body)
         self.jaws = [names["jaw_l"], names["jaw_r"]]
+        self.jaw_links = [_below(client, body, jaw) for jaw in self.jaws]
         self.roots = [j for n, j in names.items() if n.endswith("_0") and n.startswith("f")]
         self.distal = [j for n, j in names.items() if n.startswith("f") and not n.endswith("_0")]
         self.axial = [j for n, j in names.items() if n.startswith("ax_")]
@@ -176,13 +177,24 @@ class PybulletGripper(Gripper):
         hits = p.rayTestBatch(starts, ends, physicsClientId=c)
         per_side = len(hits) // 2   # the first half starts at the left jaw (self.jaws[0])
         longest = 0.0
-        for jaw, side in zip(self.jaws, (hits[:per_side], hits[per_side:])):
+        for jaw, links, inward, side in zip(self.jaws, self.jaw_links, (rot[:, 0], -rot[:, 0]),
+                                            (hits[:per_side], hits[per_side:])):
+            if self._blocked(links, inward):
+                # a ray that starts inside a body does not see it: a finger that came down against (or
+                # into the edge of) what lies ahead of it has no air to jump across, and closes stepped
+                continue
             nearest = min((h[2] for h in side if h[0] >= 0), default=1.0) * 2 * half
             travel = min(nearest - AIR_MARGIN_M, (prof.stroke_m - prof.min_width_m) / 2)
             if travel > 0:
                 p.resetJointState(self.body, jaw, travel, CLOSE_SPEED_M_S, physicsClientId=c)
                 longest = max(longest, travel)
         return longest / CLOSE_SPEED_M_S
+
+    def _blocked(self, links: frozenset[int], inward: np.ndarray) -> bool:
+        """Whether any of `links` (one jaw's finger) touches a body ahead of it, on the side it closes
+        towards (the contact's normal, from that body to the finger, against `inward`)."""
+        return any(pt[3] in links and pt[2] != self.body and float(np.dot(pt[7], inward)) < -0.5
+                   for pt in p.getContactPoints(bodyA=self.body, physicsClientId=self.client))
 
     def release(self) -> float:
         self.world.release_held()
@@ -215,6 +227,19 @@ class PybulletGripper(Gripper):
     def open_jaws(self) -> None:
         self._drive(-CLOSE_SPEED_M_S, OPEN_FORCE_N)
         self._closed = False
+
+
+def _below(client: int, body: int, joint: int) -> frozenset[int]:
+    """The links moved by `joint`: its own and every link hanging from it (link index = joint index)."""
+    parents = {j: p.getJointInfo(body, j, physicsClientId=client)[16] for j in range(p.getNumJoints(body, physicsClientId=client))}
+    out, frontier = {joint}, [joint]
+    while frontier:
+        top = frontier.pop()
+        for child, parent in parents.items():
+            if parent == top and child not in out:
+                out.add(child)
+                frontier.append(child)
+    return frozenset(out)
 
 
 def _joint_names(client: int, body: int) -> dict[str, int]:
