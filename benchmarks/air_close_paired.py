@@ -18,18 +18,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
 import pybullet as p
-from support import RESULTS  # noqa: E402
+from support import RESULTS, scene_trials  # noqa: E402
 
 import adapters.pybullet.grippers as grippers  # noqa: E402
-from controller.config.compose import load_config  # noqa: E402
-from controller.cycle.cell import Cell  # noqa: E402
-from controller.cycle.runner import Runner  # noqa: E402
 from controller.jobs.logs import configure  # noqa: E402
 
 DEEP_M = 0.01   # a finger this far inside an object is through its surface, not pressing on it
@@ -79,16 +75,8 @@ def main() -> None:
     configure("console", "error")
     stats: Counter = Counter()
     probe(stats)
-    start, n, done = time.perf_counter(), len(args.seeds) * args.trials, 0
-    for seed in args.seeds:
-        for k in range(args.trials):
-            cfg = load_config(None, [f"policy.type={args.policy}", f"cell.seed={seed + k}", "bus.enabled=false",
-                                     *args.overrides])
-            with Cell(cfg) as cell:
-                Runner(cell).run(trials=1)
-            done += 1
-            rate = done / (time.perf_counter() - start)
-            print(f"[{done}/{n}, {rate * 60:.1f} trials/min, ETA {(n - done) / rate:.0f} s] {dict(stats)}", flush=True)
+    for _ in scene_trials(args.policy, args.seeds, args.trials, args.overrides):
+        print(f"  {dict(stats)}", flush=True)
     out = Path(args.out) if args.out else RESULTS / "air_close_paired.json"
     out.write_text(json.dumps({"benchmark": "air_close_paired", "policy": args.policy, "seeds": args.seeds,
                                "trials": args.trials, "overrides": args.overrides, **stats}, indent=1) + "\n",

@@ -17,15 +17,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 from collections import Counter
 
-from support import RESULTS  # noqa: E402
+from support import RESULTS, scene_trials  # noqa: E402
 
-from controller.config.compose import load_config  # noqa: E402
-from controller.cycle.cell import Cell  # noqa: E402
-from controller.cycle.runner import Runner  # noqa: E402
 from controller.jobs.logs import configure  # noqa: E402
 
 MARGIN_M = 0.01   # the truth policy's margin_m: what fits has this to spare on each side
@@ -53,34 +49,20 @@ def main() -> None:
     args = ap.parse_args()
     configure("console", "error")
     rows, causes, ends = [], Counter(), Counter()
-    start = time.perf_counter()
-    n = len(args.seeds) * args.trials
-    done = 0
-    for seed in args.seeds:
-        for k in range(args.trials):
-            scene = seed + k
-            cfg = load_config(None, [f"policy.type={args.policy}", f"cell.seed={scene}", "bus.enabled=false",
-                                     *args.overrides])
-            with Cell(cfg) as cell:
-                runner = Runner(cell)
-                runner.run(trials=1)
-                end = runner.scoreboard.summaries[-1]["reason"]
-                obs = cell.world.capture()
-                left = cell.world.scene_truth()
-                stroke = cell.gripper.profile.stroke_m
-            ends[end] += 1
-            for obj in left:
-                c = cause(obj, stroke, obs.bin_region, obs.open_span_px / 2)
-                causes[c] += 1
-                rows.append({"scene_seed": scene, "end": end, "object": obj.name, "cause": c,
-                             "short_m": round(obj.short_m, 4), "long_m": round(obj.long_m, 4),
-                             "top_z_m": round(obj.top_z_m, 4), "visible": round(obj.visible, 3),
-                             "u_px": round(obj.u, 1), "v_px": round(obj.v, 1)})
-                print(f"scene {scene:6d} {end:14s} {obj.name:22s} {c:9s} narrow side {obj.short_m * 1000:5.0f} mm, "
-                      f"seen {obj.visible:.2f}")
-            done += 1
-            rate = done / (time.perf_counter() - start)
-            print(f"[{done}/{n}, {rate * 60:.1f} trials/min, ETA {(n - done) / rate:.0f} s]", flush=True)
+    for scene, cell, runner in scene_trials(args.policy, args.seeds, args.trials, args.overrides):
+        end = runner.scoreboard.summaries[-1]["reason"]
+        obs = cell.world.capture()
+        stroke = cell.gripper.profile.stroke_m
+        ends[end] += 1
+        for obj in cell.world.scene_truth():
+            c = cause(obj, stroke, obs.bin_region, obs.open_span_px / 2)
+            causes[c] += 1
+            rows.append({"scene_seed": scene, "end": end, "object": obj.name, "cause": c,
+                         "short_m": round(obj.short_m, 4), "long_m": round(obj.long_m, 4),
+                         "top_z_m": round(obj.top_z_m, 4), "visible": round(obj.visible, 3),
+                         "u_px": round(obj.u, 1), "v_px": round(obj.v, 1)})
+            print(f"scene {scene:6d} {end:14s} {obj.name:22s} {c:9s} narrow side {obj.short_m * 1000:5.0f} mm, "
+                  f"seen {obj.visible:.2f}")
     out = Path(args.out) if args.out else RESULTS / f"leftovers_{args.policy}_{args.seeds[0]}.json"
     doc = {"benchmark": "leftovers", "policy": args.policy, "seeds": args.seeds, "trials": args.trials,
            "overrides": args.overrides, "trial_ends": dict(ends), "causes": dict(causes), "objects": rows}

@@ -16,18 +16,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from collections import Counter
 from pathlib import Path
 
 import pybullet as p
-from support import RESULTS  # noqa: E402
+from support import RESULTS, scene_trials  # noqa: E402
 
 import adapters.pybullet.tool as tool_module  # noqa: E402
 from adapters.core.motion import trapezoid  # noqa: E402
-from controller.config.compose import load_config  # noqa: E402
-from controller.cycle.cell import Cell  # noqa: E402
-from controller.cycle.runner import Runner  # noqa: E402
 from controller.jobs.logs import configure  # noqa: E402
 
 
@@ -70,16 +66,8 @@ def main() -> None:
     configure("console", "error")
     cells, flips = Counter(), Counter()
     probe(cells, flips)
-    start, n, done = time.perf_counter(), len(args.seeds) * args.trials, 0
-    for seed in args.seeds:
-        for k in range(args.trials):
-            cfg = load_config(None, [f"policy.type={args.policy}", f"cell.seed={seed + k}", "bus.enabled=false",
-                                     *args.overrides])
-            with Cell(cfg) as cell:
-                Runner(cell).run(trials=1)
-            done += 1
-            rate = done / (time.perf_counter() - start)
-            print(f"[{done}/{n}, {rate * 60:.1f} trials/min, ETA {(n - done) / rate:.0f} s] {dict(cells)}", flush=True)
+    for _ in scene_trials(args.policy, args.seeds, args.trials, args.overrides):
+        print(f"  {dict(cells)}", flush=True)
     lifts = sum(cells.values())
     table = {f"5 cm {a} / whole {b}": cells[(a, b)] for a in ("carried", "none") for b in ("carried", "none")}
     net = (cells[("none", "carried")] - cells[("carried", "none")]) / max(lifts, 1)

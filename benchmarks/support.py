@@ -74,3 +74,26 @@ def records_of(session) -> list[dict[str, Any]]:
     out += [{"outcome": "no_grasp", "success": False, "truth": None, "scene_seed": s.get("scene_seed")}
             for s in board.summaries if s["reason"] == "no_grasp"]
     return out
+
+
+def scene_trials(policy: str, seeds: list[int], trials: int, overrides: list[str]):
+    """One trial of `policy` on each scene seed `seed + k` (k < `trials`, for each of `seeds`), a cell
+    of its own each, off the bus: yields (scene seed, cell, runner) after the trial, with the cell
+    still open (its world holds what the trial left); prints progress with rate and ETA after each."""
+    import time
+
+    from controller.config.compose import load_config
+    from controller.cycle.cell import Cell
+    from controller.cycle.runner import Runner
+
+    start, n, done = time.perf_counter(), len(seeds) * trials, 0
+    for seed in seeds:
+        for k in range(trials):
+            cfg = load_config(None, [f"policy.type={policy}", f"cell.seed={seed + k}", "bus.enabled=false", *overrides])
+            with Cell(cfg) as cell:
+                runner = Runner(cell)
+                runner.run(trials=1)
+                yield seed + k, cell, runner
+            done += 1
+            rate = done / (time.perf_counter() - start)
+            print(f"[{done}/{n}, {rate * 60:.1f} trials/min, ETA {(n - done) / rate:.0f} s]", flush=True)
