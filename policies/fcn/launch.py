@@ -161,7 +161,14 @@ def _rank_main(env: dict[str, str], lifeline, entry: Callable[..., Any], args: t
     try:
         entry(*args)
     except BaseException as exc:  # noqa: BLE001 - every way out is recorded for the launcher
-        sys.exit(fail(exc))
+        code = fail(exc)
+        # out at once, not through sys.exit: the interpreter's way out joins the process's threads and
+        # runs its finalizers, and one of them can wait on the group the peers are still in (a CI run
+        # hung 100 s on a rank that had recorded its error); dying closes its connections, which is
+        # what the peers need to fail at once
+        for stream in (sys.stdout, sys.stderr):
+            stream.flush()
+        os._exit(code)
 
 
 def _classify(exc: BaseException) -> tuple[str, str, str, int]:
