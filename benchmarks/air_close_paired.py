@@ -16,14 +16,12 @@ ending with a finger more than 1 cm inside an object each way); writes benchmark
 
 from __future__ import annotations
 
-import argparse
 import json
 from collections import Counter
-from pathlib import Path
 
 import numpy as np
 import pybullet as p
-from support import RESULTS, scene_trials  # noqa: E402
+from support import scene_trial_args, scene_trials  # noqa: E402
 
 import adapters.pybullet.grippers as grippers  # noqa: E402
 from controller.jobs.logs import configure  # noqa: E402
@@ -33,7 +31,7 @@ DEEP_M = 0.01   # a finger this far inside an object is through its surface, not
 
 def probe(stats: Counter) -> None:
     gripper_class = grippers.PybulletGripper
-    grip, blocked = gripper_class.grip, gripper_class._blocked
+    grip, blocked_jaws = gripper_class.grip, gripper_class._blocked_jaws
 
     def deep(gripper) -> bool:
         objects = gripper.world.scene.objects
@@ -42,16 +40,15 @@ def probe(stats: Counter) -> None:
 
     def paired_grip(self, force_n):
         _, orn = p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
-        axis = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)[:, 0]
         stats["closes"] += 1
-        if not any(blocked(self, links, inward) for links, inward in zip(self.jaw_links, (axis, -axis))):
+        if not any(blocked_jaws(self, np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3))):
             return grip(self, force_n)
         stats["a_jaw_blocked"] += 1
         state = p.saveState(physicsClientId=self.client)
-        self._blocked = lambda links, inward: False      # the close before the rule
+        self._blocked_jaws = lambda rot: [False] * len(self.jaws)      # the close before the rule
         before = grip(self, force_n)
         deep_before = deep(self)
-        del self._blocked
+        del self._blocked_jaws
         p.restoreState(state, physicsClientId=self.client)
         p.removeState(state, physicsClientId=self.client)
         now = grip(self, force_n)
@@ -65,24 +62,17 @@ def probe(stats: Counter) -> None:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--policy", default="fcn")
-    ap.add_argument("--seeds", type=int, nargs="+", default=[2000, 2100, 2200, 2300])
-    ap.add_argument("--trials", type=int, default=5, help="scene seeds seed .. seed + trials - 1 each")
-    ap.add_argument("--set", dest="overrides", action="append", default=[])
-    ap.add_argument("--out")
-    args = ap.parse_args()
+    args = scene_trial_args(__doc__, "air_close_paired.json")
     configure("console", "error")
     stats: Counter = Counter()
     probe(stats)
     for _ in scene_trials(args.policy, args.seeds, args.trials, args.overrides):
         print(f"  {dict(stats)}", flush=True)
-    out = Path(args.out) if args.out else RESULTS / "air_close_paired.json"
-    out.write_text(json.dumps({"benchmark": "air_close_paired", "policy": args.policy, "seeds": args.seeds,
+    args.out.write_text(json.dumps({"benchmark": "air_close_paired", "policy": args.policy, "seeds": args.seeds,
                                "trials": args.trials, "overrides": args.overrides, **stats}, indent=1) + "\n",
                    encoding="utf-8")
     print(dict(stats))
-    print(f"wrote {out}")
+    print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

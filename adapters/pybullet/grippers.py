@@ -177,9 +177,8 @@ class PybulletGripper(Gripper):
         hits = p.rayTestBatch(starts, ends, physicsClientId=c)
         per_side = len(hits) // 2   # the first half starts at the left jaw (self.jaws[0])
         longest = 0.0
-        for jaw, links, inward, side in zip(self.jaws, self.jaw_links, (rot[:, 0], -rot[:, 0]),
-                                            (hits[:per_side], hits[per_side:])):
-            if self._blocked(links, inward):
+        for jaw, blocked, side in zip(self.jaws, self._blocked_jaws(rot), (hits[:per_side], hits[per_side:])):
+            if blocked:
                 # a ray that starts inside a body does not see it: a finger that came down against (or
                 # into the edge of) what lies ahead of it has no air to jump across, and closes stepped
                 continue
@@ -190,11 +189,14 @@ class PybulletGripper(Gripper):
                 longest = max(longest, travel)
         return longest / CLOSE_SPEED_M_S
 
-    def _blocked(self, links: frozenset[int], inward: np.ndarray) -> bool:
-        """Whether any of `links` (one jaw's finger) touches a body ahead of it, on the side it closes
-        towards (the contact's normal, from that body to the finger, against `inward`)."""
-        return any(pt[3] in links and pt[2] != self.body and float(np.dot(pt[7], inward)) < -0.5
-                   for pt in p.getContactPoints(bodyA=self.body, physicsClientId=self.client))
+    def _blocked_jaws(self, rot: np.ndarray) -> list[bool]:
+        """Per jaw (as `self.jaws`), whether its finger touches a body ahead of it, on the side it
+        closes towards: a contact whose normal, from that body to the finger, points against the
+        jaw's closing direction (+/- the gripper's x axis, `rot`'s first column)."""
+        contacts = [pt for pt in p.getContactPoints(bodyA=self.body, physicsClientId=self.client)
+                    if pt[2] != self.body]
+        return [any(pt[3] in links and float(np.dot(pt[7], inward)) < -0.5 for pt in contacts)
+                for links, inward in zip(self.jaw_links, (rot[:, 0], -rot[:, 0]))]
 
     def release(self) -> float:
         self.world.release_held()
