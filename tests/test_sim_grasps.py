@@ -111,9 +111,7 @@ def test_fingers_landing_across_a_box_wider_than_the_stroke_do_not_close_through
 
     cfg, world, gripper = cells("omni4", exact=True)
     spec = next(s for s in world.specs if s.name == "cracker_box")
-    body = world.scene.factory.create(spec, (0.0, 0.0, 0.032), p.getQuaternionFromEuler([math.pi / 2, 0.0, 0.0]))
-    world.scene.objects[body] = spec
-    world.scene.settle(1.0)
+    body = world.place_object(spec, (0.0, 0.0), roll=math.pi / 2)
     top = p.getAABB(body, physicsClientId=world.client)[1][2]
     motion = world.approach(ToolTarget(0.0, 0.0, top, 0.0))    # closing along x: across the 158 mm side
     gripper.grip(gripper.profile.default_force_n)

@@ -104,10 +104,20 @@ class Scene:
             p.removeBody(body, physicsClientId=self.client)
         self.objects.clear()
 
-    def place_object(self, spec: ObjectSpec, xy=(0.0, 0.0), yaw: float = 0.0) -> int:
-        """Put one object at rest in the bin (single-object tests)."""
-        z = bodies.bottom_height(spec) + 0.002
-        body = self.factory.create(spec, (xy[0], xy[1], z), bodies.yaw_quaternion(yaw))
+    def place_object(self, spec: ObjectSpec, xy=(0.0, 0.0), yaw: float = 0.0, roll: float = 0.0) -> int:
+        """Put one object at rest in the bin (single-object tests): as the catalogue builds it, turned
+        by `yaw` about the vertical; with `roll`, first turned that much about its own x axis (pi/2
+        lays the cracker box, built standing on its 158 x 60 mm end, on its broad side) and set with
+        its lowest point just above the floor."""
+        if not roll:
+            z = bodies.bottom_height(spec) + 0.002
+            body = self.factory.create(spec, (xy[0], xy[1], z), bodies.yaw_quaternion(yaw))
+        else:
+            orn = p.getQuaternionFromEuler([roll, 0.0, yaw])
+            body = self.factory.create(spec, (xy[0], xy[1], 0.5), orn)
+            lowest = p.getAABB(body, physicsClientId=self.client)[0][2]
+            p.resetBasePositionAndOrientation(body, (xy[0], xy[1], 0.5 - lowest + 0.002), orn,
+                                              physicsClientId=self.client)
         self.objects[body] = spec
         self.settle(1.0)
         return body

@@ -271,6 +271,6 @@ class PybulletWorld(World, SceneOracle, NamedObjects, Pusher):
     def poses(self) -> list[tuple[float, ...]]:
         return self.scene.poses()
 
-    def place_object(self, spec: ObjectSpec, xy=(0.0, 0.0), yaw: float = 0.0) -> int:
-        """Put one object at rest in the bin (single-object tests)."""
-        return self.scene.place_object(spec, xy, yaw)
+    def place_object(self, spec: ObjectSpec, xy=(0.0, 0.0), yaw: float = 0.0, roll: float = 0.0) -> int:
+        """Put one object at rest in the bin (single-object tests; `roll`: Scene.place_object)."""
+        return self.scene.place_object(spec, xy, yaw, roll)
