@@ -15,12 +15,10 @@ span of two walls / one), `covered` (under half of it seen), `other`.
 
 from __future__ import annotations
 
-import argparse
 import json
-from pathlib import Path
 from collections import Counter
 
-from support import RESULTS, scene_trials  # noqa: E402
+from support import scene_trial_args, scene_trials  # noqa: E402
 
 from controller.jobs.logs import configure  # noqa: E402
 
@@ -40,13 +38,7 @@ def cause(obj, stroke_m: float, region, half_span_px: float) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--policy", default="truth")
-    ap.add_argument("--seeds", type=int, nargs="+", default=[9000])
-    ap.add_argument("--trials", type=int, default=20)
-    ap.add_argument("--set", dest="overrides", action="append", default=[])
-    ap.add_argument("--out", help="the JSON to write (default: benchmarks/results/leftovers_<policy>_<first seed>.json)")
-    args = ap.parse_args()
+    args = scene_trial_args(__doc__, "leftovers_{policy}_{seed}.json", policy="truth", seeds=(9000,), trials=20)
     configure("console", "error")
     rows, causes, ends = [], Counter(), Counter()
     for scene, cell, runner in scene_trials(args.policy, args.seeds, args.trials, args.overrides):
@@ -63,12 +55,11 @@ def main() -> None:
                          "u_px": round(obj.u, 1), "v_px": round(obj.v, 1)})
             print(f"scene {scene:6d} {end:14s} {obj.name:22s} {c:9s} narrow side {obj.short_m * 1000:5.0f} mm, "
                   f"seen {obj.visible:.2f}")
-    out = Path(args.out) if args.out else RESULTS / f"leftovers_{args.policy}_{args.seeds[0]}.json"
     doc = {"benchmark": "leftovers", "policy": args.policy, "seeds": args.seeds, "trials": args.trials,
            "overrides": args.overrides, "trial_ends": dict(ends), "causes": dict(causes), "objects": rows}
-    out.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+    args.out.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
     print("ends:", dict(ends), "left by cause:", dict(causes))
-    print(f"wrote {out}")
+    print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

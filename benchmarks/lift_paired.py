@@ -1,8 +1,8 @@
 """What the simulated lift's closed form changes, grasp by grasp: in clutter trials of a policy, at
 every lift's carry decision (the first `[world] stepped_lift_m`, 5 cm, stepped; what rose half of it
 and touches the fingers is carried), the physics state is saved, the rest of the 10 cm lift and the
-hold are stepped as well (the lift's own speed profile), the carry is decided again with half the whole lift, and the state is put
-back so the trial goes on as the world has it. Paired: the same grasp, the same state, both rules.
+hold are stepped as well (the lift's own speed profile), the carry is decided again with half the
+whole lift, and the state is put back so the trial goes on as the world has it. Paired: the same grasp, the same state, both rules.
 Figures, not asserts.
 
     nice -n 5 .venv/bin/python benchmarks/lift_paired.py --policy fcn --set policy.threads=1
@@ -14,13 +14,11 @@ benchmarks/results/lift_paired_<policy>.json.
 
 from __future__ import annotations
 
-import argparse
 import json
 from collections import Counter
-from pathlib import Path
 
 import pybullet as p
-from support import RESULTS, scene_trials  # noqa: E402
+from support import scene_trial_args, scene_trials  # noqa: E402
 
 import adapters.pybullet.tool as tool_module  # noqa: E402
 from adapters.core.motion import trapezoid  # noqa: E402
@@ -56,13 +54,7 @@ def probe(cells: Counter, flips: Counter):
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--policy", default="fcn")
-    ap.add_argument("--seeds", type=int, nargs="+", default=[2000, 2100, 2200, 2300])
-    ap.add_argument("--trials", type=int, default=5, help="scene seeds seed .. seed + trials - 1 each")
-    ap.add_argument("--set", dest="overrides", action="append", default=[])
-    ap.add_argument("--out", help="default: benchmarks/results/lift_paired_<policy>.json")
-    args = ap.parse_args()
+    args = scene_trial_args(__doc__, "lift_paired_{policy}.json")
     configure("console", "error")
     cells, flips = Counter(), Counter()
     probe(cells, flips)
@@ -73,13 +65,12 @@ def main() -> None:
     net = (cells[("none", "carried")] - cells[("carried", "none")]) / max(lifts, 1)
     print(f"{lifts} lifts: " + ", ".join(f"{k} {v}" for k, v in table.items()) + f"; net {100 * net:+.1f} points")
     print("flips:", {f"{name} {way}": c for (name, way), c in sorted(flips.items())})
-    out = Path(args.out) if args.out else RESULTS / f"lift_paired_{args.policy}.json"
-    out.write_text(json.dumps({"benchmark": "lift_paired", "policy": args.policy, "seeds": args.seeds,
+    args.out.write_text(json.dumps({"benchmark": "lift_paired", "policy": args.policy, "seeds": args.seeds,
                                "trials": args.trials, "overrides": args.overrides, "lifts": lifts, "table": table,
                                "net_points": round(100 * net, 2),
                                "flips": {f"{name} {way}": c for (name, way), c in sorted(flips.items())}},
                               indent=1) + "\n", encoding="utf-8")
-    print(f"wrote {out}")
+    print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

@@ -4,8 +4,10 @@ venv; this directory is the script's own, so `import support` finds this module)
 
 from __future__ import annotations
 
+import argparse
 import json
 import socket
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -76,12 +78,26 @@ def records_of(session) -> list[dict[str, Any]]:
     return out
 
 
+def scene_trial_args(doc: str, out_default: str, policy: str = "fcn", seeds=(2000, 2100, 2200, 2300),
+                     trials: int = 5) -> argparse.Namespace:
+    """The command line of a benchmark that runs `scene_trials`: --policy, --seeds, --trials, --set
+    (config overrides, repeatable) and --out (default `out_default`, a path under benchmarks/results
+    that may name {policy} and {seed}, the first seed); `doc` is the script's docstring."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("--policy", default=policy)
+    ap.add_argument("--seeds", type=int, nargs="+", default=list(seeds))
+    ap.add_argument("--trials", type=int, default=trials, help="scene seeds seed .. seed + trials - 1 each")
+    ap.add_argument("--set", dest="overrides", action="append", default=[])
+    ap.add_argument("--out", help=f"the JSON to write (default: benchmarks/results/{out_default})")
+    args = ap.parse_args()
+    args.out = Path(args.out) if args.out else RESULTS / out_default.format(policy=args.policy, seed=args.seeds[0])
+    return args
+
+
 def scene_trials(policy: str, seeds: list[int], trials: int, overrides: list[str]):
     """One trial of `policy` on each scene seed `seed + k` (k < `trials`, for each of `seeds`), a cell
     of its own each, off the bus: yields (scene seed, cell, runner) after the trial, with the cell
     still open (its world holds what the trial left); prints progress with rate and ETA after each."""
-    import time
-
     from controller.config.compose import load_config
     from controller.cycle.cell import Cell
     from controller.cycle.runner import Runner
