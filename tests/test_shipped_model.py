@@ -36,6 +36,8 @@ def _rate(tmp_path, *sets: str) -> float:
 # the heuristic, and a wide margin over random. ("Not below the heuristic" failed by one attempt, 16
 # against 17 of 19, when a detail of the world's lift was varied: a draw, not a broken model.)
 HEURISTIC_SLACK = 2 / 19
+
+
 @pytest.mark.sim
 def test_the_shipped_model_loads_keeps_up_with_the_heuristic_and_beats_random(tmp_path):
     cfg = load_config(None, [])
